@@ -1,57 +1,127 @@
-"""Convergence of the contact forces in the substep: every validation run at the default substep and at half of it.
+"""Convergence of every figure the project reports: validate's eight runs at the default communication step and
+substep, and at half of both.
 
-Run: .venv/bin/python -m bench.convergence [--workers N] [--substep S]
-For each of validate's eight runs and each contact surface (seat pan, seat back, each hand, each foot; the belt
-excluded) it prints the peak resultant force of the whole run at both substeps and their relative difference,
-|a - b| / max(a, b). The contacts are meant to change by less than 10 % (docs/plant.md, "Solver and step").
+Run: .venv/bin/python -m bench.convergence [--set paper|physiological|both] [--workers N]
+The figures are those `summary.json`, `validate` and its report give for each run: every regional peak
+excursion (head, T1, shoulders, H-point, knees; forward and downward) and its time, the head's rotation and
+its time, and the forces (the largest resultant of each contact surface, seat pan and back, wheel (hands) and
+foot plates; the forces at t = 0 and their peaks, steering included; the belt's largest tensions). A figure has
+converged when halving both steps changes it by at most 2 %, or by at most its floor: 1 mm for excursions,
+1 deg for rotations, 2 ms for times, and 2 % of the run's largest force for forces. A peak found at one
+resolution and not at the other has not converged; one found at neither is not counted, and neither is the
+time of a peak whose value lies within its floor (the time of a region's largest motion when it hardly moves).
 """
 from __future__ import annotations
 
 import argparse
+import math
 import tempfile
 from pathlib import Path
+from typing import Any
 
 import pandas as pd
 
+from cosim.physiology import SCENARIO_SETS, scenario_overrides
 from cosim.validate import run_matrix
 from plant.options import PlantOptions
 
-SURFACES = ("pan", "back", "hand_r", "hand_l", "foot_r", "foot_l")
-TOLERANCE = 0.10
+RELATIVE_TOLERANCE = 0.02
+FLOORS = {"mm": 1.0, "deg": 1.0, "ms": 2.0}     # absolute floors; forces: FORCE_FLOOR of the run's largest force
+FORCE_FLOOR = 0.02
 
 
-def peak_forces(substep: float, workers: int, root: Path, fmu_path: Path | None = None) -> pd.DataFrame:
-    """Peak resultant force (N) per run (rows: condition_pulse) and surface (columns) at `substep`."""
-    results = run_matrix(root, workers, fmu_path, plant_overrides={"substep": substep}, write_plots=False)
-    rows = {f"{condition}_{pulse}": r.timeseries[[f"surface.{s}" for s in SURFACES]].max().to_numpy()
-            for (condition, pulse), r in results.items()}
-    return pd.DataFrame.from_dict(rows, orient="index", columns=list(SURFACES))
+def run_figures(summary: dict[str, Any], timeseries: pd.DataFrame) -> dict[str, tuple[str, float]]:
+    """The reported figures of one run: name -> (unit, value), NaN where a peak was not found."""
+    figures: dict[str, tuple[str, float]] = {}
+    nan = float("nan")
+    for key, peak in summary.get("peaks", {}).items():
+        peak = peak or {}
+        if "value_deg" in peak:
+            unit, value = "deg", nan if peak["value_deg"] is None else float(peak["value_deg"])
+        else:
+            unit, value = "mm", nan if peak.get("value_m") is None else 1000.0 * peak["value_m"]
+        figures[f"{key} ({unit})"] = (unit, value)
+        # the time of a peak within its value's floor (a region that hardly moves) is not a figure of its own
+        if not abs(value) <= FLOORS[unit]:
+            figures[f"{key} time (ms)"] = ("ms", nan if peak.get("time_s") is None else 1000.0 * peak["time_s"])
+    for group, label in (("surface_force_max_N", "largest"), ("force_at_t0_N", "at t = 0"),
+                         ("force_peak_N", "peak")):
+        for name, value in summary.get(group, {}).items():
+            figures[f"{name} force {label} (N)"] = ("N", float(value))
+    for column in (c for c in timeseries.columns if c.startswith("belt.")):
+        figures[f"{column} largest (N)"] = ("N", float(timeseries[column].max()))
+    return figures
 
 
-def convergence_table(workers: int = 2, substep: float | None = None, fmu_path: Path | None = None) -> pd.DataFrame:
-    """One row per run and surface: peak at the substep, at half of it, and the relative difference."""
-    coarse = substep or PlantOptions().substep
+def _figures_at(scale: float, scenario_set: str, workers: int, root: Path, fmu_path: Path | None,
+                substep: float | None = None) -> dict[str, dict[str, tuple[str, float]]]:
+    """Each run's figures with the communication step and the substep both `scale` times their defaults
+    (`substep`: another base substep)."""
+    step, substep = 0.001 * scale, (substep or PlantOptions().substep) * scale
+    results = run_matrix(root, workers, fmu_path, plant_overrides={"substep": substep}, write_plots=False,
+                         step=step, **scenario_overrides(scenario_set))
+    return {f"{condition}_{pulse}": run_figures(r.summary, r.timeseries) for (condition, pulse), r in results.items()}
+
+
+def convergence_table(scenario_set: str = "paper", workers: int = 2, fmu_path: Path | None = None,
+                      substep: float | None = None) -> pd.DataFrame:
+    """One row per run and figure: its value at the default steps and at half of them, the change, the
+    tolerance (2 % or the figure's floor) and whether it converged."""
     with tempfile.TemporaryDirectory() as tmp:
-        a = peak_forces(coarse, workers, Path(tmp) / "coarse", fmu_path)
-        b = peak_forces(coarse / 2, workers, Path(tmp) / "fine", fmu_path)
-    table = pd.DataFrame({f"peak at {1000 * coarse:g} ms (N)": a.stack(),
-                          f"peak at {500 * coarse:g} ms (N)": b.stack()})
-    table["relative difference"] = (a - b).abs().stack() / pd.concat([a.stack(), b.stack()], axis=1).max(axis=1)
-    table.index.names = ["run", "surface"]
+        coarse = _figures_at(1.0, scenario_set, workers, Path(tmp) / "coarse", fmu_path, substep)
+        fine = _figures_at(0.5, scenario_set, workers, Path(tmp) / "fine", fmu_path, substep)
+    rows = []
+    for run, figures in coarse.items():
+        largest_force = max((v for unit, v in figures.values() if unit == "N" and math.isfinite(v)), default=0.0)
+        for name, (unit, a) in figures.items():
+            b = fine[run].get(name, (unit, float("nan")))[1]
+            if math.isnan(a) and math.isnan(b):
+                continue
+            floor = FORCE_FLOOR * largest_force if unit == "N" else FLOORS[unit]
+            change = abs(a - b)
+            scale = max(abs(a), abs(b))
+            tolerance = max(RELATIVE_TOLERANCE * scale, floor) if math.isfinite(scale) else floor
+            rows.append({"run": run, "figure": name, "unit": unit, "default steps": a, "half steps": b,
+                         "change": change, "relative change": change / scale if scale > 0 else 0.0,
+                         "tolerance": tolerance, "converged": bool(change <= tolerance)})
+    table = pd.DataFrame(rows)
+    table["converged"] = table["converged"].astype(bool)       # (a NaN's change compares False: not converged)
+    table.insert(0, "set", scenario_set)
     return table
 
 
-def main() -> int:
+def worst_figure(table: pd.DataFrame) -> pd.Series:
+    """The figure that comes closest to (or goes furthest past) its tolerance."""
+    ratio = (table["change"] / table["tolerance"]).fillna(math.inf)
+    return table.loc[ratio.idxmax()]
+
+
+def summary_line(table: pd.DataFrame) -> str:
+    """How many figures converged, and the worst one."""
+    worst = worst_figure(table)
+    failed = int((~table["converged"]).sum())
+    return (f"{table['set'].iloc[0]} set: {len(table) - failed} of {len(table)} figures within 2 % or their floor; "
+            f"worst: {worst['run']} {worst['figure']} {worst['default steps']:.4g} -> {worst['half steps']:.4g} "
+            f"({100 * worst['relative change']:.2f} %, tolerance {worst['tolerance']:.3g} {worst['unit']})")
+
+
+def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--set", choices=(*SCENARIO_SETS, "both"), default="both")
     parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--substep", type=float, default=None, help="coarse substep in s (default: the plant's)")
-    args = parser.parse_args()
-    table = convergence_table(args.workers, args.substep)
-    print(table.reset_index().to_markdown(index=False, floatfmt=("", "", ".0f", ".0f", ".3f")))
-    worst = table["relative difference"].idxmax()
-    print(f"\nlargest relative difference: {table['relative difference'].max():.3f} ({worst[0]}, {worst[1]}); "
-          f"{int((table['relative difference'] >= TOLERANCE).sum())} of {len(table)} at or above {TOLERANCE:.0%}")
-    return 0
+    parser.add_argument("--substep", type=float, default=None, help="base substep in s (default: the plant's)")
+    parser.add_argument("--all", action="store_true", help="print every figure, not only the 20 closest to their tolerance")
+    args = parser.parse_args(argv)
+    sets = SCENARIO_SETS if args.set == "both" else (args.set,)
+    failed = 0
+    for scenario_set in sets:
+        table = convergence_table(scenario_set, args.workers, substep=args.substep)
+        shown = table if args.all else table.assign(
+            ratio=table["change"] / table["tolerance"]).nlargest(20, "ratio").drop(columns="ratio")
+        print(shown.to_markdown(index=False, floatfmt=".4g"))
+        print(f"\n{summary_line(table)}\n")
+        failed += int((~table["converged"]).sum())
+    return 1 if failed else 0
 
 
 if __name__ == "__main__":

@@ -181,6 +181,13 @@ matrix of the body has the columns X, Y, Z. For each joint, the rotation of the 
 proximal one, R = R<sub>prox</sub><sup>T</sup>&middot;R<sub>dist</sub>, becomes a Cartesian rotation vector
 (axis &times; angle, angle in [0, &pi;]) expressed in the proximal frame; joint angle j = <code>joint.&lt;j&gt;.sign</code>
 &times; component <code>joint.&lt;j&gt;.axis</code> of its joint's vector (table below).</p>
+<p><b>Beyond 180&deg;.</b> Nodes give a rotation, not its history, so in <code>nodes</code> mode the FMU takes the
+principal branch of the logarithm (the quaternion with w &ge; 0): a joint turned through 180&deg; about an axis
+reads, past that point, as the rotation of 360&deg; minus its angle about the opposite axis, i.e. its rotation
+vector r jumps to &minus;r&middot;(2&pi; &minus; |r|)/|r|, and the posture error and the activations jump with it.
+Only composite rotations of 180&deg; and more reach it (a shoulder can). In <code>angles</code> mode the FMU takes
+the angles as given, at any magnitude: an importer that follows each joint's rotation vector continuously
+through 180&deg; (as the reference occupant does, on the chart of its last quaternion) passes those.</p>
 <h3>What the FMU needs from your nodes</h3>
 <ul>
 <li><b>Convention.</b> In the reference posture every body frame has X anterior, Y superior (along the long axis

@@ -296,7 +296,8 @@ class CompiledStep:
         st = occ._fast_state()                             # persistent buffers of the compiled path
         fk = (st.base, st.q, st.qd, *occ._fk_const, st.P, st.R, st.V, st.W,
               st.pivot, st.axis_w, occ._fk_work)
-        seg = (st.P, st.R, st.pivot, *occ._readout_const, st.origins, st.nodes, st.theta, occ._readout_work)
+        seg = (st.P, st.R, st.pivot, *occ._readout_const, st.origins, st.nodes, st.theta, occ._readout_work,
+               occ._joint_chart)
         act = np.ascontiguousarray(occ._activation, dtype=np.float64).copy()
         theta_c, omega_c, tau_c, Q_joint = occ._joint_out
         joint = occ._joint_args(st, act, reuse_rotations=True)     # (every state read computes the read-outs)
@@ -344,9 +345,9 @@ class CompiledStep:
 
 # numba's cache of this module's functions, dropped when the code they compile in changed (plant/numba_cache.py):
 # the kernels, the C API intrinsics and constants, the retractor threshold, and what the kernels compile in
-from . import contacts, environment, libm, muscles  # noqa: E402
+from . import contacts, environment, libm, muscles, stops  # noqa: E402
 from .numba_cache import drop_if_stale  # noqa: E402
 
-DEPENDENCIES = [kernels.__file__, capi.__file__, environment.__file__, muscles.__file__, contacts.__file__,
+DEPENDENCIES = [kernels.__file__, capi.__file__, environment.__file__, muscles.__file__, contacts.__file__, stops.__file__,
                 libm.__file__]
 drop_if_stale(__file__, DEPENDENCIES, [substeps])

@@ -30,7 +30,13 @@ PLATE_LINK_MASS = 0.01    # kg, the two intermediate prismatic links of a box
 WEBBING_EA = 11120.0 / 0.08   # N per unit strain: 8 % elongation at 11.12 kN, typical polyester webbing, well
                               # inside the FMVSS 209 S4.2(c) limits (20 / 30 / 40 % at 11.12 kN) (assumption)
 TISSUE_STIFFNESS = 50e3       # N/m, series compliance of chest / abdomen soft tissue under the belt (assumption)
-BELT_DAMPING = 400.0          # N s/m (about 10 % of critical for the torso on the belt; assumption)
+BELT_DAMPING = 400.0          # N s/m (about 10 % of critical for the torso on the belt; assumption), the webbing's
+                              # damping from its reference tension on: Hunt-Crossley below it, T_web + min(alpha
+                              # T_web, BELT_DAMPING) dL/dt, alpha = BELT_DAMPING / BELT_REFERENCE_TENSION, so the
+                              # damping starts from zero as the webbing takes load (no jump when the payout passes
+                              # its lock-up slack)
+BELT_REFERENCE_TENSION = np.array([110.0, 440.0])   # N, shoulder and lap webbing: their median loaded tension over
+                              # validate's eight runs, measured with the Kelvin-Voigt belt (docs/plant.md, "Belt")
 BELT_PRELOAD = 5.0            # N, retractor rewind (comfort) tension while unlocked (assumption)
 RETRACTOR_LOCK_SLACK = 0.025  # m, webbing paid out before an emergency-locking retractor locks: the FMVSS 209
                               # S4.3(j) limit (lock before 25 mm of webbing extension at 0.7 g) taken as the value
@@ -76,6 +82,21 @@ PALM_DAMPING = 57.0                # N s/m, palm contact C3
 HAND_RIM_FRICTION = 0.5            # skin on a wheel rim, along the rim (assumption)
 RIM_SHAPE_FRICTION = 1e6           # across the rim in the wheel plane: the palm rests on the rim's section, whose
                                    # shape (not friction) carries this direction while the palm presses on it
+# Hunt-Crossley damping of the soft contacts (plant/contacts.py): each sphere's normal force is f(d) + min(alpha f(d),
+# c) d', alpha = c / F_ref, so that its damping rises from zero at first touch to the Kelvin-Voigt damping c above
+# (the value each source or assumption gives) at its reference load F_ref, and stays there beyond (the explicit
+# contacts' stability at the 1 ms substep bounds it: unbounded, the ball of a braced foot at 400 N takes ~350 N s/m
+# and the foot and its 1 kg plate fall into a period-2 oscillation). F_ref: the tissue force at the
+# sphere's median loaded compression over validate's eight runs, measured with the Kelvin-Voigt contacts
+# (docs/plant.md, "Contacts"); keyed by (body, index of the sphere among the body's shapes in body.py).
+CONTACT_REFERENCE_LOADS = {
+    ("pelvis", 0): 230.0, ("pelvis", 1): 140.0,                   # pan: ischial spheres (19.4 / 14.9 mm)
+    ("pelvis", 2): 190.0, ("abdomen", 0): 190.0, ("thorax", 0): 210.0,   # back (14-16 mm)
+    ("thigh_r", 0): 42.0, ("thigh_r", 1): 42.0, ("thigh_l", 0): 42.0, ("thigh_l", 1): 42.0,  # pan (13-14 mm)
+    ("foot_r", 0): 54.0, ("foot_l", 0): 54.0,                     # heels (0.5 mm)
+    ("foot_r", 1): 230.0, ("foot_l", 1): 230.0,                   # balls of the feet (2.3 mm)
+    ("hand_r", 0): 73.0, ("hand_l", 0): 73.0,                     # palms on the rim (1.7 mm)
+}
 # Grip: the hand holds the rim with a force-limited spring (resultant of pull and shear).
 GRIP_STIFFNESS = 20e3              # N/m (assumption, order of the palm tissue; the fingers' branch of Dong et al.
                                    # 2013, 109 kN/m normal to the palm, has no shear counterpart, and with it the
@@ -90,6 +111,14 @@ PALM_LEVER = 0.04                  # m, half the palm's width: moment a hand hol
 # handle is about half the grip force (skin friction ~0.5), so a firm grip holds ~250 N. Relaxed hands rest on
 # the wheel with ~10 % of maximal grip (assumption): ~25 N. A cadaver has no grip.
 GRIP_LIMITS = {"cadaver": 0.0, "relaxed": 25.0, "braced": 250.0}
+
+
+def substep_damping(c: np.ndarray, mass: np.ndarray, h: float) -> np.ndarray:
+    """The damping coefficient that, applied explicitly over a substep h to a mass on a linear damper c, gives
+    the exact decay of its velocity, exp(-c h / m): c (1 - exp(-x)) / x, x = c h / m (c itself as x -> 0). The
+    damper's continuous-time behaviour at any substep, where the explicit c is accurate only for x << 1."""
+    x = np.asarray(c, float) * h / np.asarray(mass, float)
+    return np.where(x > 1e-8, -np.expm1(-x) / np.where(x > 1e-8, x, 1.0), 1.0 - 0.5 * x) * c
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -187,6 +216,9 @@ class EnvironmentMixin:
         self.box_k = np.stack((k_ax, k_sh, k_sh), axis=1)      # (4, 3)
         m_chain = np.array([PLATE_MASS + 2 * PLATE_LINK_MASS, PLATE_MASS + PLATE_LINK_MASS, PLATE_MASS])
         self.box_c = 2.0 * opt.box_damping_ratio * np.sqrt(self.box_k * m_chain[None, :])
+        # the damping applied over a substep: the explicit force that gives each plate's exact exponential decay
+        # (at the 1 ms substep c h / m reaches 1.2, where the explicit damper is far from the continuous one)
+        self._box_c_step = substep_damping(self.box_c, m_chain[None, :], self._h)
         seg = self.segments
         anchors, frames = [], []
         self.grip_local = {}
@@ -263,7 +295,7 @@ class EnvironmentMixin:
         self._touch_bodies = ["pelvis", "thorax", "abdomen", "thigh_r", "thigh_l", "foot_r", "foot_l", "hand_r", "hand_l"]
         self._touch_links = [self.seg_link[n] for n in self._touch_bodies[1:]]
         surface_index = {s.name: i for i, s in enumerate(surfaces)}
-        body_of, local, radius, surf, k, c, mu, k_t, d0 = [], [], [], [], [], [], [], [], []
+        body_of, local, radius, surf, k, c, mu, k_t, d0, reference_load = [], [], [], [], [], [], [], [], [], []
         law = {name: self._seat_tissue(name) for name in ("pan", "back")}
         pan_spheres = [("pelvis", i) for i in (0, 1)] + [(t, i) for t in ("thigh_r", "thigh_l") for i in (0, 1)]
         pan_share = {("pelvis", 0): 0.3, ("pelvis", 1): 0.3}      # ischial tuberosities carry most (assumption)
@@ -290,6 +322,7 @@ class EnvironmentMixin:
                 k0, length = (law[target][0] * share, law[target][1]) if target in law else (kk, 0.0)
                 k_t.append(kk * scale)
                 d0.append(length)
+                reference_load.append(CONTACT_REFERENCE_LOADS[(name, si)])
                 body_of.append(bi)
                 local.append(centre - seg[name].com)      # from the body's CoM, in its frame
                 radius.append(par[0])
@@ -300,7 +333,8 @@ class EnvironmentMixin:
         self._contact_body = np.array(body_of)
         self._contact_local = np.array(local)
         c = np.array(c)
-        self.contacts = SoftContacts(surfaces, np.array(surf), np.array(radius), np.array(k), c, np.array(k_t), c,
+        alpha = c / np.array(reference_load)                      # Hunt-Crossley: damping c at the reference load
+        self.contacts = SoftContacts(surfaces, np.array(surf), np.array(radius), np.array(k), alpha, c, np.array(k_t), c,
                                      np.array(mu), np.array(d0))
         self._contact_plate = self.contacts.surface_of - 2          # box index of each contact, < 0 for the seat
         self._contact_on_seat = [np.flatnonzero(self.contacts.surface_of == i) for i in (0, 1)]
@@ -362,7 +396,7 @@ class EnvironmentMixin:
         arm = np.einsum("nij,nj->ni", R[b], self._contact_local)
         centre = P[b] + arm
         vel = V[b] + _cross(W[b], arm)
-        force, point = self.contacts.forces(centre, vel, surf_o, surf_v)
+        force, point = self.contacts.forces(centre, vel, surf_o, surf_v, W[b], self._h)
         plate_force = np.zeros((4, 3))
         on_plate = self._contact_plate >= 0
         np.add.at(plate_force, self._contact_plate[on_plate], -force[on_plate])
@@ -383,9 +417,13 @@ class EnvironmentMixin:
         self._seat_force = np.stack([-force[i].sum(axis=0) for i in self._contact_on_seat])
         links = [-1] + self._touch_links
         active = np.flatnonzero((force * force).sum(axis=1) > 0.0)
+        edge = self.contacts.edge_force
         for i in active:
-            pb.applyExternalForce(occ, links[b[i]], force[i].tolist(), point[i].tolist(), pb.WORLD_FRAME,
+            pb.applyExternalForce(occ, links[b[i]], (force[i] - edge[i]).tolist(), point[i].tolist(), pb.WORLD_FRAME,
                                   physicsClientId=cid)
+            if edge[i].any():
+                pb.applyExternalForce(occ, links[b[i]], edge[i].tolist(), centre[i].tolist(), pb.WORLD_FRAME,
+                                      physicsClientId=cid)
         for k in range(2):
             if self.grips.held[k]:
                 pb.applyExternalForce(occ, links[gb[k]], gf[k].tolist(), gp[k].tolist(), pb.WORLD_FRAME,
@@ -394,7 +432,7 @@ class EnvironmentMixin:
                 pb.applyExternalTorque(occ, links[gb[k]], gt[k].tolist(), pb.WORLD_FRAME, physicsClientId=cid)
         # boxes: spring-damper, the occupant's force on the plate, and weight compensation - m_chain g . axis
         # (the box measures only what the occupant applies)
-        F = (self._box_neg_k * bx - self.box_c * bxd + np.einsum("bi,bki->bk", plate_force, self._box_axes_world)
+        F = (self._box_neg_k * bx - self._box_c_step * bxd + np.einsum("bi,bki->bk", plate_force, self._box_axes_world)
              - self._box_chain_mass * self._box_axes_world.dot(g_vec))
         pb.setJointMotorControlArray(self.env, self.box_dofs, pb.TORQUE_CONTROL, forces=F.reshape(-1).tolist(),
                                      physicsClientId=cid)
@@ -433,6 +471,7 @@ class EnvironmentMixin:
         self._belt_on = np.array([b in belts for b in ("shoulder", "lap")])
         self._belts_active = belts
         self._belt_T = np.zeros(2)
+        self._belt_alpha = BELT_DAMPING / BELT_REFERENCE_TENSION       # s/m, per webbing
         lengths = np.array([self._belt_length_from(o, F, b, via) for b in ("shoulder", "lap")])
         k_web = WEBBING_EA / lengths
         spool = np.array([FILM_SPOOL_STIFFNESS, np.inf])       # the lap webbing is anchored, no retractor
@@ -462,8 +501,9 @@ class EnvironmentMixin:
 
     def _apply_belt_forces(self, P_pel, R_pel, V_pel, W_pel, P_th, R_th, V_th, W_th) -> np.ndarray:
         """Tension-only webbing sliding without friction over its via points, one tension per webbing:
-        T = T_rewind + k (L - L_s - slack) + c dL/dt once the payout L - L_s since the retractor sensed the pulse
-        (`_update_retractor`) exceeds its lock-up slack, else T_rewind (the comfort tension); each via
+        T = T_rewind + max(T_web + min(alpha T_web, c) dL/dt, 0), T_web = k (L - L_s - slack), once the payout L - L_s since
+        the retractor sensed the pulse (`_update_retractor`) exceeds its lock-up slack, else T_rewind (the comfort
+        tension; alpha = BELT_DAMPING / BELT_REFERENCE_TENSION, Hunt-Crossley); each via
         point is pulled towards both neighbours. k = webbing EA / length in series with film spool and tissue."""
         if not self._belts_active:
             return np.zeros((2, 2, 3))
@@ -495,8 +535,8 @@ class EnvironmentMixin:
                     self._spool_out[b] = spool
                 else:
                     elastic = max(self._webbing_tissue_stiffness[b] * (payout - self._spool_out[b]), 0.0)
-                T += elastic + BELT_DAMPING * Ldot
-            T = max(T, 0.0)
+                # Hunt-Crossley damping: proportional to the webbing's elastic tension, never pushing
+                T += max(elastic + min(self._belt_alpha[b] * elastic, BELT_DAMPING) * Ldot, 0.0)
             T_out[b] = T
             f = via_force[b] = T * (units[1:] - units[:-1])       # on the two via points
             for i in (0, 1):

@@ -24,6 +24,7 @@ from numba import njit
 from . import libm
 from .muscles import _C_ECC as C_ECC, _PE_DEN as PE_DEN, A_F, EPS0, F_LEN, GAMMA, K_PE, PE_LINEAR_FROM
 from .contacts import TISSUE_EXPONENT_CAP
+from .stops import STOP_PROGRESSION
 
 __all__ = ["forward_kinematics", "environment_forces", "joint_forces", "segment_readouts", "readout_row",
            "muscle_torques", "mechanical_energy"]
@@ -239,29 +240,31 @@ def _expmap(r, out, K):
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
-def environment_forces(P, R, V, W, pivot, axis_w, parent, bx, bxd, g_vec,
-                       c_body, c_local, c_surface, c_radius, c_kn, c_d0, c_cn, c_kt, c_ct, c_mu, s_frame, s_lo,
+def environment_forces(P, R, V, W, pivot, axis_w, parent, bx, bxd, g_vec, h,
+                       c_body, c_local, c_surface, c_radius, c_kn, c_d0, c_alpha, c_cn, c_kt, c_ct, c_mu, s_frame, s_lo,
                        s_hi, box_anchor, box_disp, anchor, stuck,
                        g_body, g_local, g_frame, g_limit, g_par, g_anchor, g_anchor_R, g_flags, palm_of,
                        b_body, b_via, b_ends, b_on, b_par, b_state,
                        box_neg_k, box_c, box_chain_mass,
-                       c_force, c_point, c_fn, c_pen, c_energy, g_force, g_torque, plate_force, seat_force, belt_T,
+                       c_force, c_point, c_fn, c_pen, c_energy, g_force, g_torque, g_energy, plate_force, seat_force, belt_T,
                        box_F, Q, base_wrench, work):
     """All environment forces of one substep and their generalised forces (see the module docstring).
 
     Contacts (n): body, centre offset from the body's CoM (body frame), surface index (0 pan, 1 back, 2 + k plate
-    k), radius, normal (unloaded) stiffness, stiffening length (0: linear; plant/contacts.py tissue_force), normal
-    damping, tangential stiffness/damping, friction (n, 2); surface frames (n, 3, 3) and extents
-    lo/hi (n, 2); tangential anchors (n, 2) and their validity `stuck` (n, uint8), updated.
+    k), radius, normal (unloaded) stiffness, stiffening length (0: linear; plant/contacts.py tissue_force),
+    Hunt-Crossley damping alpha (s/m) and its cap (N s/m), tangential stiffness/damping, friction (n, 2); surface frames (n, 3, 3) and
+    extents lo/hi (n, 2); tangential anchors (n, 2) and their validity `stuck` (n, uint8), updated.
     Grips (2): body, grip point offset, plate frame, limit; g_par = (k, c, k_rot, c_rot, lever); anchors (2, 3)
     and held orientations (2, 3, 3), updated; g_flags = (attached,) updated; palm_of (n): plate of a palm
-    contact, else -1. Belt webbings (2): body, via points (2, 2, 3), fixed ends (2, 2, 3), on (2), b_par (2, 7) =
-    (fixed length, slack, stiffness, spool stiffness, webbing + tissue stiffness, preload, damping); b_state
+    contact, else -1. Belt webbings (2): body, via points (2, 2, 3), fixed ends (2, 2, 3), on (2), b_par (2, 8) =
+    (fixed length, slack, stiffness, spool stiffness, webbing + tissue stiffness, preload, Hunt-Crossley alpha,
+    damping cap); b_state
     (2, 3) = (length, locked length, spool-out), updated. Boxes: anchors (4, 3), displacement axes (4, 3, 3),
     -k, c (4, 3), chain masses (3,). bx, bxd: box DOF positions and rates (4, 3); g_vec the apparent gravity.
 
-    Out: contact forces and points (n, 3, world), normal forces, penetrations, tangential energies (n); grip
-    forces and torques (2, 3); the occupant's force on each plate (4, 3) and on pan and back (2, 3); belt
+    Out: contact forces and points (n, 3, world), normal forces, penetrations, elastic energies (n: tissue and
+    stick springs); grip
+    forces and torques (2, 3) and elastic energies (2); the occupant's force on each plate (4, 3) and on pan and back (2, 3); belt
     tensions (2); box DOF forces (4, 3); Q (n_bodies - 1) the generalised forces on the occupant's joints and
     base_wrench (6) the force and torque (about the base CoM) on its base: the exact equivalent of applying all
     these forces at their points (J^T F by virtual work). work: scratch of environment_work(nb, nbox) rows."""
@@ -308,22 +311,46 @@ def environment_forces(P, R, V, W, pivot, axis_w, parent, bx, bxd, g_vec,
         _in_frame(s_frame[n], cen, so[s], xi)
         _in_frame(s_frame[n], cv, sv[s], vel)
         d = c_radius[n] - xi[2]
-        inside = xi[0] >= s_lo[n, 0] and xi[1] >= s_lo[n, 1] and xi[0] <= s_hi[n, 0] and xi[1] <= s_hi[n, 1]
-        active = inside and d > 0.0
-        if not active:
-            fn = 0.0
-        elif c_d0[n] > 0.0:    # soft tissue's exponential law (plant/contacts.py tissue_force)
-            x = min(d / c_d0[n], TISSUE_EXPONENT_CAP)
-            fn = max(c_kn[n] * c_d0[n] * math.expm1(x) - c_cn[n] * vel[2], 0.0)
-        else:
-            fn = max(c_kn[n] * d - c_cn[n] * vel[2], 0.0)
+        # the surface's support s fades over an edge band of one radius (contacts.py edge_support), and its
+        # gradient's force -E ds/dxi keeps the tapered tissue spring conservative
+        width = c_radius[n]
+        e0 = max(s_lo[n, 0] + 0.5 * width - xi[0], xi[0] - (s_hi[n, 0] - 0.5 * width), 0.0)
+        e1 = max(s_lo[n, 1] + 0.5 * width - xi[1], xi[1] - (s_hi[n, 1] - 0.5 * width), 0.0)
+        dist = math.sqrt(e0 * e0 + e1 * e1)
+        t = dist / width
+        support = 1.0 - t * t * (3.0 - 2.0 * t) if t < 1.0 else 0.0
+        active = support > 0.0 and d > 0.0
+        fn = 0.0
+        elastic = 0.0
+        tissue = 0.0
+        if active:
+            if c_d0[n] > 0.0:    # soft tissue's exponential law (plant/contacts.py tissue_force)
+                x = min(d / c_d0[n], TISSUE_EXPONENT_CAP)
+                elastic = c_kn[n] * c_d0[n] * math.expm1(x)
+                tissue = c_kn[n] * c_d0[n] * c_d0[n] * (math.expm1(x) - x)
+            else:
+                elastic = c_kn[n] * d
+                tissue = 0.5 * c_kn[n] * d * d
+            # Hunt-Crossley: damping proportional to the elastic force, zero at first touch, up to its
+            # Kelvin-Voigt value c_cn (the explicit contact's stable damping); never pulling
+            fn = max(support * (elastic - min(c_alpha[n] * elastic, c_cn[n]) * vel[2]), 0.0)
+        # the contact patch's material point moves with the centre and, as the sphere rolls, by w x (-r n): the
+        # stick spring stretches with both (the anchor moves back by the rolling part each substep), so that its
+        # energy changes by exactly the work of the friction force at the patch
+        r0, r1, r2 = _cross(W[b, 0], W[b, 1], W[b, 2], -c_radius[n] * s_frame[n, 0, 2], -c_radius[n] * s_frame[n, 1, 2],
+                            -c_radius[n] * s_frame[n, 2, 2])
+        roll0 = s_frame[n, 0, 0] * r0 + s_frame[n, 1, 0] * r1 + s_frame[n, 2, 0] * r2
+        roll1 = s_frame[n, 0, 1] * r0 + s_frame[n, 1, 1] * r1 + s_frame[n, 2, 1] * r2
         if not active:
             stuck[n] = 0
         elif stuck[n] == 0:
             anchor[n, 0], anchor[n, 1] = xi[0], xi[1]
             stuck[n] = 1
-        ft0 = -c_kt[n] * (xi[0] - anchor[n, 0]) - c_ct[n] * vel[0]
-        ft1 = -c_kt[n] * (xi[1] - anchor[n, 1]) - c_ct[n] * vel[1]
+        else:
+            anchor[n, 0] -= h * roll0
+            anchor[n, 1] -= h * roll1
+        ft0 = -c_kt[n] * (xi[0] - anchor[n, 0]) - c_ct[n] * (vel[0] + roll0)
+        ft1 = -c_kt[n] * (xi[1] - anchor[n, 1]) - c_ct[n] * (vel[1] + roll1)
         pressed = fn > 0.0
         safe0 = c_mu[n, 0] * fn if pressed else 1.0
         safe1 = c_mu[n, 1] * fn if pressed else 1.0
@@ -344,12 +371,25 @@ def environment_forces(P, R, V, W, pivot, axis_w, parent, bx, bxd, g_vec,
             c_pen[n] = 0.0
         else:
             st0, st1 = xi[0] - anchor[n, 0], xi[1] - anchor[n, 1]
-            c_energy[n] = 0.5 * c_kt[n] * (st0 * st0 + st1 * st1)
+            c_energy[n] = support * tissue + 0.5 * c_kt[n] * (st0 * st0 + st1 * st1)
             c_pen[n] = d
+        eg0 = 0.0
+        eg1 = 0.0
+        if active and dist > 0.0:
+            # -tissue ds/dxi at the sphere's centre (the potential's variable): ds/dt = -6 t (1 - t), along the
+            # outward distance (e0, e1) / dist
+            push = tissue * 6.0 * t * (1.0 - t) / (width * dist)
+            eg0 = push * (e0 if xi[0] > s_hi[n, 0] - 0.5 * width else -e0)
+            eg1 = push * (e1 if xi[1] > s_hi[n, 1] - 0.5 * width else -e1)
         c_fn[n] = fn
         for r in range(3):
             c_force[n, r] = s_frame[n, r, 0] * ft0 + s_frame[n, r, 1] * ft1 + s_frame[n, r, 2] * fn
             c_point[n, r] = cen[r] - c_radius[n] * s_frame[n, r, 2]
+        if eg0 != 0.0 or eg1 != 0.0:
+            for r in range(3):
+                f[r] = s_frame[n, r, 0] * eg0 + s_frame[n, r, 1] * eg1
+                c_force[n, r] += f[r]
+            _add_wrench(F, N, P, b, f[0], f[1], f[2], cen[0], cen[1], cen[2])
         if s >= 2:
             for r in range(3):
                 plate_force[s - 2, r] -= c_force[n, r]
@@ -358,7 +398,9 @@ def environment_forces(P, R, V, W, pivot, axis_w, parent, bx, bxd, g_vec,
                 seat_force[s, r] -= c_force[n, r]
         if palm_of[n] >= 0:
             palm[palm_of[n]] += fn
-        _add_wrench(F, N, P, b, c_force[n, 0], c_force[n, 1], c_force[n, 2], c_point[n, 0], c_point[n, 1], c_point[n, 2])
+        for r in range(3):
+            f[r] = s_frame[n, r, 0] * ft0 + s_frame[n, r, 1] * ft1 + s_frame[n, r, 2] * fn
+        _add_wrench(F, N, P, b, f[0], f[1], f[2], c_point[n, 0], c_point[n, 1], c_point[n, 2])
     # ---- grips (plant/contacts.py Grips.forces and Grips.torques)
     k_g, c_g, k_rot, c_rot, lever = g_par[0], g_par[1], g_par[2], g_par[3], g_par[4]
     for h in range(g_body.shape[0]):
@@ -388,6 +430,11 @@ def environment_forces(P, R, V, W, pivot, axis_w, parent, bx, bxd, g_vec,
             for j in range(3):
                 g_anchor[h, j] += shift * (xi[j] - g_anchor[h, j])
         held = lim > 0.0
+        # the spring's energy from the (slid) anchor: the part that pulls (z only outwards)
+        sp0 = xi[0] - g_anchor[h, 0]
+        sp1 = xi[1] - g_anchor[h, 1]
+        sp2 = max(xi[2] - g_anchor[h, 2], 0.0)
+        g_energy[h] = 0.5 * k_g * (sp0 * sp0 + sp1 * sp1 + sp2 * sp2) if held else 0.0
         for r in range(3):
             g_force[h, r] = (g_frame[h, r, 0] * f[0] + g_frame[h, r, 1] * f[1] + g_frame[h, r, 2] * f[2]) if held else 0.0
             plate_force[h, r] -= g_force[h, r]
@@ -402,6 +449,8 @@ def environment_forces(P, R, V, W, pivot, axis_w, parent, bx, bxd, g_vec,
                 for j in range(3):
                     Mrel[i, j] = R[b, i, 0] * g_anchor_R[h, j, 0] + R[b, i, 1] * g_anchor_R[h, j, 1] + R[b, i, 2] * g_anchor_R[h, j, 2]
             _rotvec(Mrel, phi)
+            phi0, phi1, phi2 = phi[0], phi[1], phi[2]
+            frac = 0.0
             t0 = -k_rot * phi[0] - c_rot * W[b, 0]
             t1 = -k_rot * phi[1] - c_rot * W[b, 1]
             t2 = -k_rot * phi[2] - c_rot * W[b, 2]
@@ -422,6 +471,11 @@ def environment_forces(P, R, V, W, pivot, axis_w, parent, bx, bxd, g_vec,
                 for i in range(3):
                     for j in range(3):
                         g_anchor_R[h, i, j] = Mrel[i, j]
+            # the rim's torsional spring from the (rolled) held orientation: phi times the part the anchor did not take
+            kept = 1.0
+            if mag > cap:
+                kept = 1.0 - frac
+            g_energy[h] += 0.5 * k_rot * kept * kept * (phi0 * phi0 + phi1 * phi1 + phi2 * phi2)
             g_torque[h, 0], g_torque[h, 1], g_torque[h, 2] = t0, t1, t2
             N[b, 0] += t0
             N[b, 1] += t1
@@ -463,8 +517,8 @@ def environment_forces(P, R, V, W, pivot, axis_w, parent, bx, bxd, g_vec,
                 b_state[wb, 2] = spool
             else:
                 elastic = max(b_par[wb, 4] * (payout - b_state[wb, 2]), 0.0)
-            T += elastic + b_par[wb, 6] * Ldot
-        T = max(T, 0.0)
+            # Hunt-Crossley damping (alpha s/m) up to its Kelvin-Voigt value b_par[7] (N s/m); never pushing
+            T += max(elastic + min(b_par[wb, 6] * elastic, b_par[wb, 7]) * Ldot, 0.0)
         belt_T[wb] = T
         for i in range(2):
             _add_wrench(F, N, P, b, T * (units[i + 1, 0] - units[i, 0]), T * (units[i + 1, 1] - units[i, 1]),
@@ -497,9 +551,12 @@ def environment_forces(P, R, V, W, pivot, axis_w, parent, bx, bxd, g_vec,
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
-def _relative_rotvec(M, out):
-    """Rotation vector of a rotation matrix from its quaternion (Shepperd: from the largest of the trace and the
-    diagonal, w >= 0), 2 atan2(|v|, w) v / |v|: the FMU's definition (reference.kinematics)."""
+def _relative_rotvec(M, chart, out):
+    """Rotation vector of a rotation matrix on a continuous chart: the quaternion of M (Shepperd: from the largest
+    of the trace and the diagonal) takes the sign that keeps it in the hemisphere of `chart` (4: the unit
+    quaternion of the last call, updated), so that r = 2 atan2(|v|, w) v / |v| turns continuously through
+    |r| = pi instead of flipping to -r. With chart = identity (w >= 0) it is the FMU's definition
+    (reference.kinematics), which every rotation below pi keeps."""
     tr = M[0, 0] + M[1, 1] + M[2, 2]
     if tr >= M[0, 0] and tr >= M[1, 1] and tr >= M[2, 2]:
         w = 1.0 + tr
@@ -513,16 +570,45 @@ def _relative_rotvec(M, out):
     else:
         z = 1.0 - tr + 2.0 * M[2, 2]
         x, y, w = M[2, 0] + M[0, 2], M[2, 1] + M[1, 2], M[1, 0] - M[0, 1]
-    if w < 0.0:
+    if x * chart[0] + y * chart[1] + z * chart[2] + w * chart[3] < 0.0:
         x, y, z, w = -x, -y, -z, -w
     vn = math.sqrt(x * x + y * y + z * z)
     f = 2.0 * math.atan2(vn, w) / max(vn, 1e-300)
     out[0], out[1], out[2] = x * f, y * f, z * f
+    norm = math.sqrt(vn * vn + w * w)
+    chart[0], chart[1], chart[2], chart[3] = x / norm, y / norm, z / norm, w / norm
+
+
+@njit(cache=True, inline="always", error_model="numpy", _nrt=False)
+def _inverse_jacobian_coefficient(angle):
+    """c of the inverse left Jacobian of SO(3)'s exponential map, J_l(r)^-1 = I - [r]x / 2 + c [r]x^2:
+    c = 1/angle^2 - cot(angle/2) / (2 angle) (singular only at 2 pi); its Taylor series below 0.05 rad, where the
+    closed form loses digits to cancellation and is 0/0 at zero (error there below 1e-15)."""
+    a2 = angle * angle
+    if angle < 0.05:
+        return 1.0 / 12.0 + a2 * (1.0 / 720.0 + a2 * (1.0 / 30240.0))
+    half = 0.5 * angle
+    return (1.0 - half * math.cos(half) / math.sin(half)) / a2
+
+
+@njit(cache=True, inline="always", error_model="numpy", _nrt=False)
+def _apply_inverse_jacobian(r, v, transpose, out):
+    """out = J_l(r)^-1 v (transpose False: the coordinate rates of a relative angular velocity v in the proximal
+    frame) or J_l(r)^-T v (True: the moment, proximal frame, of the coordinate torques v: conjugate to the rates).
+    J_l^-1 = I - [r]x / 2 + c [r]x^2; its transpose flips the sign of the skew term."""
+    angle = math.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2])
+    c = _inverse_jacobian_coefficient(angle)
+    h = 0.5 if transpose else -0.5
+    u0, u1, u2 = _cross(r[0], r[1], r[2], v[0], v[1], v[2])
+    w0, w1, w2 = _cross(r[0], r[1], r[2], u0, u1, u2)
+    out[0] = v[0] + h * u0 + c * w0
+    out[1] = v[1] + h * u1 + c * w1
+    out[2] = v[2] + h * u2 + c * w2
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
 def segment_readouts(P, R, pivot, seg_body, seg_offset, node_spacing, jprox, jdist, rot_joint, rot_axis, rot_sign,
-                     origins, nodes, theta, work):
+                     origins, nodes, theta, work, chart):
     """Segment origins (17, 3) and nodes (17, 3, 3) from the bodies' state, and the rotations theta (36) by the
     FMU's definition (reference.kinematics): rotation vector of R_rel = R_prox^T R_dist (from its quaternion,
     2 atan2(|v|, |w|) sign(w) v / |v|), component axis_j times sign_j.
@@ -530,7 +616,9 @@ def segment_readouts(P, R, pivot, seg_body, seg_offset, node_spacing, jprox, jdi
     seg_body (17): the body of each segment (0 = base); a segment's origin is seg_offset[s] (body frame) from
     its body's pivot (the base's: from its CoM). jprox, jdist (n_joints): segment indices of each anatomical
     joint; rot_joint, rot_axis, rot_sign (36). work: readout_work(n_joints); its first n_joints rows hold each
-    joint's rotation vector on return (joint_forces reuses them for the same state)."""
+    joint's rotation vector on return (joint_forces reuses them for the same state). chart (n_joints, 4): each
+    joint's continuous chart (`_relative_rotvec`), updated: past |r| = pi the angles go on continuously, where the
+    FMU's own log map of the nodes flips to the other side."""
     for s in range(seg_body.shape[0]):
         b = seg_body[s]
         for r in range(3):
@@ -550,7 +638,7 @@ def segment_readouts(P, R, pivot, seg_body, seg_offset, node_spacing, jprox, jdi
         for i in range(3):
             for j in range(3):
                 M[i, j] = R[a, 0, i] * R[b, 0, j] + R[a, 1, i] * R[b, 1, j] + R[a, 2, i] * R[b, 2, j]
-        _relative_rotvec(M, out)
+        _relative_rotvec(M, chart[J], out)
         rv[J, 0], rv[J, 1], rv[J, 2] = out[0], out[1], out[2]
     for j in range(rot_joint.shape[0]):
         theta[j] = rot_sign[j] * rv[rot_joint[j], rot_axis[j]]
@@ -689,21 +777,28 @@ def muscle_torques(act, f_max, v_max, inv_lopt, theta0, theta, omega, col_ptr, c
 
 @njit(cache=True, error_model="numpy", _nrt=False)
 def joint_forces(R, W, axis_w, pair_prox, pair_dist, pair_ptr, pair_links, col_pair, col_axis, col_sign,
-                 k_passive, neutral, rom_min, rom_max, k_stop, c_passive, I_eff, h, n_muscle_cols,
+                 k_passive, neutral, rom_min, rom_max, k_stop, stop_alpha, c_passive, I_eff, h, n_muscle_cols,
                  act, f_max, v_max, inv_lopt, theta0, m_col_ptr, m_col_muscle, m_col_arm, bias,
-                 theta, omega, tau, Q, tau_m, tau_m_static, C_m, m_work, work, pair_joint, joint_rotvec, reuse):
+                 theta, omega, tau, Q, tau_m, tau_m_static, C_m, m_work, work, pair_joint, joint_rotvec, reuse,
+                 pair_chart, joint_chart):
     """Muscle and passive joint torques of one substep and their generalised forces, from the bodies' state.
 
-    Columns c (rotations): a body pair col_pair[c] (proximal, distal body), an axis and a sign: theta_c =
-    sign_c [rotvec(R_prox^T R_dist)]_axis, omega_c = sign_c [R_prox^T (W_dist - W_prox)]_axis. Passive: linear
-    spring about `neutral`, progressive soft stops beyond rom_min/rom_max, damping (skeleton.py
-    `_joint_forces_reference`); the muscles (muscle_torques) act on the first n_muscle_cols columns; the
-    damping terms are semi-implicit, tau = static + dynamic / (1 + C h / I_eff). A pair's torque T = sum
-    sign_c tau_c e_axis (proximal frame) acts equal and opposite on its two bodies: Q_k = a_k . (R_prox T) for
-    every DOF k on the path between them (pair_links[pair_ptr[p]:pair_ptr[p + 1]]), a_k the world axis.
-    m_work: muscle_torques' scratch; work: scratch of joint_work(n_pairs) rows. With reuse, the rotation vector
-    of a pair that is segment joint pair_joint[p] (>= 0) is taken from joint_rotvec, which segment_readouts
-    computed for this state with the same formula (the same bits)."""
+    Columns c (rotations): a body pair col_pair[c] (proximal, distal body), an axis and a sign. The pair's
+    coordinates are the rotation vector r of R_prox^T R_dist on its continuous chart (`_relative_rotvec`,
+    pair_chart updated) and their rates dr/dt = J_l(r)^-1 w, w = R_prox^T (W_dist - W_prox) the relative angular
+    velocity in the proximal frame (J_l the left Jacobian of SO(3)'s exponential map); theta_c = sign_c r_axis,
+    omega_c = sign_c (dr/dt)_axis. Passive: linear spring about `neutral`, progressive Hunt-Crossley stops beyond
+    rom_min/rom_max (plant/stops.py), damping (skeleton.py `_joint_forces_reference`); the muscles
+    (muscle_torques) act on the first n_muscle_cols columns; the damping terms are taken over the substep, tau = static +
+    dynamic / den, den = x / (1 - exp(-x)), x = C h / I_eff: the exact decay of a column of inertia I_eff
+    (backward Euler's den = 1 + x at small x), a stop's part clipped so that it never pulls. The coordinate torques
+    tau_r = sum sign_c tau_c e_axis are conjugate to r, so the pair's moment in the proximal frame is
+    T = J_l(r)^-T tau_r (exact at any rotation: the power T . w equals tau_r . dr/dt). It acts equal and opposite
+    on the two bodies: Q_k = a_k . (R_prox T) for every DOF k on the path between them
+    (pair_links[pair_ptr[p]:pair_ptr[p + 1]]), a_k the world axis. m_work: muscle_torques' scratch; work:
+    scratch of joint_work(n_pairs) rows. With reuse, the rotation vector of a pair that is segment joint
+    pair_joint[p] (>= 0) is taken from joint_rotvec, which segment_readouts computed for this state with the same
+    formula and chart (joint_chart: the pair's chart follows it)."""
     n_pairs = pair_prox.shape[0]
     rv = work[:n_pairs]
     wr = work[n_pairs:2 * n_pairs]
@@ -716,15 +811,18 @@ def joint_forces(R, W, axis_w, pair_prox, pair_dist, pair_ptr, pair_links, col_p
         if J >= 0:
             for i in range(3):
                 out[i] = joint_rotvec[J, i]
+            for i in range(4):
+                pair_chart[p, i] = joint_chart[J, i]
         else:
             for i in range(3):
                 for j in range(3):
                     M[i, j] = R[a, 0, i] * R[b, 0, j] + R[a, 1, i] * R[b, 1, j] + R[a, 2, i] * R[b, 2, j]
-            _relative_rotvec(M, out)
+            _relative_rotvec(M, pair_chart[p], out)
         d0, d1, d2 = W[b, 0] - W[a, 0], W[b, 1] - W[a, 1], W[b, 2] - W[a, 2]
         for i in range(3):
             rv[p, i] = out[i]
-            wr[p, i] = R[a, 0, i] * d0 + R[a, 1, i] * d1 + R[a, 2, i] * d2
+            T[p, i] = R[a, 0, i] * d0 + R[a, 1, i] * d1 + R[a, 2, i] * d2     # w, proximal frame
+        _apply_inverse_jacobian(rv[p], T[p], False, wr[p])                      # dr/dt
     n_cols = col_pair.shape[0]
     for c in range(n_cols):
         theta[c] = col_sign[c] * rv[col_pair[c], col_axis[c]]
@@ -734,14 +832,26 @@ def joint_forces(R, W, axis_w, pair_prox, pair_dist, pair_ptr, pair_links, col_p
                        m_col_ptr, m_col_muscle, m_col_arm, tau_m, tau_m_static, C_m, m_work)
     for c in range(n_cols):
         x = min(max(theta[c], rom_min[c]), rom_max[c]) - theta[c]
-        static = k_stop[c] * (x * (1.0 + 10.0 * abs(x))) - k_passive[c] * (theta[c] - neutral[c])
-        C = c_passive[c] + ((0.02 * k_stop[c]) if x != 0.0 else 0.0)
-        dyn = -(C * omega[c])
+        depth = abs(x)
+        stop = k_stop[c] * depth * (1.0 + STOP_PROGRESSION * depth)        # elastic stop moment, >= 0
+        C_stop = stop_alpha * stop                                          # Hunt-Crossley damping
+        static = -k_passive[c] * (theta[c] - neutral[c])
+        C = c_passive[c] + C_stop
+        dyn = -(c_passive[c] * omega[c])
         if c < n_muscle_cols:
             static += tau_m_static[c]
             dyn += tau_m[c] - tau_m_static[c]
             C += C_m[c]
-        tau[c] = static + dyn / (1.0 + C * h / I_eff[c])
+        # the damping over the substep: the rate that gives a column of inertia I_eff the exact decay
+        # exp(-C h / I_eff) (environment.substep_damping), where backward Euler's 1 / (1 + C h / I_eff) gives
+        # the decay of a step of its own length, far from the continuous damper once C h / I_eff ~ 1
+        x_damp = C * h / I_eff[c]
+        den = x_damp / -math.expm1(-x_damp) if x_damp > 1e-8 else 1.0 + 0.5 * x_damp
+        tau[c] = static + dyn / den
+        if depth > 0.0:
+            # the stop's moment m = f (1 + alpha dp/dt), dp/dt = -sign(x) omega, damping at the semi-implicit rate
+            push = stop - math.copysign(1.0, x) * C_stop * omega[c] / den
+            tau[c] += math.copysign(max(push, 0.0), x)
     for p in range(n_pairs):
         for i in range(3):
             T[p, i] = 0.0
@@ -750,10 +860,11 @@ def joint_forces(R, W, axis_w, pair_prox, pair_dist, pair_ptr, pair_links, col_p
     for k in range(Q.shape[0]):
         Q[k] = bias[k]
     for p in range(n_pairs):
+        _apply_inverse_jacobian(rv[p], T[p], True, out)                          # the moment, proximal frame
         a = pair_prox[p]
-        t0 = R[a, 0, 0] * T[p, 0] + R[a, 0, 1] * T[p, 1] + R[a, 0, 2] * T[p, 2]
-        t1 = R[a, 1, 0] * T[p, 0] + R[a, 1, 1] * T[p, 1] + R[a, 1, 2] * T[p, 2]
-        t2 = R[a, 2, 0] * T[p, 0] + R[a, 2, 1] * T[p, 1] + R[a, 2, 2] * T[p, 2]
+        t0 = R[a, 0, 0] * out[0] + R[a, 0, 1] * out[1] + R[a, 0, 2] * out[2]
+        t1 = R[a, 1, 0] * out[0] + R[a, 1, 1] * out[1] + R[a, 1, 2] * out[2]
+        t2 = R[a, 2, 0] * out[0] + R[a, 2, 1] * out[1] + R[a, 2, 2] * out[2]
         for e in range(pair_ptr[p], pair_ptr[p + 1]):
             b = pair_links[e] + 1
             Q[b - 1] += axis_w[b, 0] * t0 + axis_w[b, 1] * t1 + axis_w[b, 2] * t2
@@ -763,17 +874,17 @@ def joint_forces(R, W, axis_w, pair_prox, pair_dist, pair_ptr, pair_links, col_p
 def mechanical_energy(P, R, V, W, e_body, e_mass, e_inertia, g_vec,
                       pair_prox, pair_dist, col_pair, col_axis, col_sign, k_passive, neutral, rom_min, rom_max, k_stop,
                       with_muscles, m_col_ptr, m_col_muscle, m_col_arm, theta0, f_max, l_opt,
-                      c_kn, c_d0, c_pen, c_energy, box_k, bx, belt_state, belt_slack, belt_k, belt_on,
-                      theta, m_work, work, out):
+                      c_energy, g_energy, box_k, bx, belt_state, belt_slack, belt_k, belt_on,
+                      theta, m_work, work, pair_chart, out):
     """plant/readouts.py Occupant.energy from the bodies' state in one call: out (8) = total, kinetic,
     gravitational, passive joints, muscles, contacts, boxes, belt (J, sled frame; the numpy formulas of
     `_energy_reference`, equal to rounding, tests/test_kernels.py).
 
     Kinetic: bodies e_body (mass, principal inertia in the body frame); gravitational in the apparent gravity
     (g_vec[0], 0, g_vec[2]); the passive joints' springs and stops at the columns' angles (joint_forces'
-    definition, written into theta); the muscles' passive elements where with_muscles (muscles.py
-    passive_energy_density, l~ from the moment arms by column); the soft contacts' tissue and stick springs at
-    the penetrations and stick energies of the last environment kernel call; the boxes' springs; the belt's
+    definition on its continuous chart pair_chart, written into theta); the muscles' passive elements where with_muscles (muscles.py
+    passive_energy_density, l~ from the moment arms by column); the soft contacts' tissue and stick springs'
+    energies and the grips' of the last environment kernel call (part "contacts"); the boxes' springs; the belt's
     webbing and tissue spring beyond the locked length. m_work: muscle_torques' scratch; work: joint_work rows."""
     kinetic = 0.0
     gravity = 0.0
@@ -796,7 +907,7 @@ def mechanical_energy(P, R, V, W, e_body, e_mass, e_inertia, g_vec,
         for i in range(3):
             for j in range(3):
                 M[i, j] = R[a, 0, i] * R[b, 0, j] + R[a, 1, i] * R[b, 1, j] + R[a, 2, i] * R[b, 2, j]
-        _relative_rotvec(M, rel)
+        _relative_rotvec(M, pair_chart[p], rel)
         for i in range(3):
             rv[p, i] = rel[i]
     joints = 0.0
@@ -805,7 +916,8 @@ def mechanical_energy(P, R, V, W, e_body, e_mass, e_inertia, g_vec,
         theta[c] = th
         x = min(max(th, rom_min[c]), rom_max[c]) - th
         ax = abs(x)
-        joints += 0.5 * k_passive[c] * (th - neutral[c]) ** 2 + k_stop[c] * (0.5 * ax * ax + (10.0 / 3.0) * ax ** 3)
+        joints += (0.5 * k_passive[c] * (th - neutral[c]) ** 2
+                   + k_stop[c] * (0.5 * ax * ax + (STOP_PROGRESSION / 3.0) * ax ** 3))
     muscles = 0.0
     if with_muscles:
         stretch = m_work[0]             # sum_j r_ij (theta_j - theta0_j), each muscle's columns in order
@@ -827,15 +939,10 @@ def mechanical_energy(P, R, V, W, e_body, e_mass, e_inertia, g_vec,
                 density = ((math.exp(c_pe * x) - 1.0) / c_pe - x) / PE_DEN + f_end * beyond + 0.5 * df_end * beyond ** 2
                 muscles += f_max[i] * l_opt[i] * density
     contacts = 0.0
-    for n in range(c_kn.shape[0]):      # contacts.py tissue_energy, and the stick springs
-        d = c_pen[n]
-        if c_d0[n] > 0.0:
-            x = min(d / c_d0[n], TISSUE_EXPONENT_CAP)
-            contacts += c_kn[n] * c_d0[n] * c_d0[n] * (math.expm1(x) - x)
-        else:
-            contacts += 0.5 * c_kn[n] * d * d
-    for n in range(c_energy.shape[0]):
+    for n in range(c_energy.shape[0]):     # tissue (tapered at edges) and stick springs, environment_forces
         contacts += c_energy[n]
+    for h in range(g_energy.shape[0]):     # the grips' and the rim's springs
+        contacts += g_energy[h]
     boxes = 0.0
     for k in range(bx.shape[0]):
         for j in range(3):
@@ -862,7 +969,7 @@ def clip_unit(a, out):
 
 
 # numba's cache of these kernels, dropped when the constants they compile in changed (plant/numba_cache.py)
-from . import contacts as _contacts, muscles as _muscles  # noqa: E402
+from . import contacts as _contacts, muscles as _muscles, stops as _stops  # noqa: E402
 from .numba_cache import drop_if_stale  # noqa: E402
 
-drop_if_stale(__file__, [_muscles.__file__, _contacts.__file__, libm.__file__], [forward_kinematics])
+drop_if_stale(__file__, [_muscles.__file__, _contacts.__file__, _stops.__file__, libm.__file__], [forward_kinematics])

@@ -103,7 +103,9 @@ class PlantOptions:
     Every option is checked against its row of PLANT_OPTION_RULES (PlantOptionError names the option).
     """
 
-    substep: float = 0.001                  # s, pybullet fixed time step (one substep per 1 ms master step)
+    substep: float = 0.00025                # s, pybullet fixed time step: four per 1 ms master step, where every
+                                            # figure the project reports changes by at most 2 % at half of it
+                                            # (python -m bench.convergence; at 1 ms the braced 2.5 G head moved 11 %)
     solver_iterations: int = 30
     gui: bool = False
     compiled_step: bool = True              # the substep in one compiled call through pybullet's C API (plant/

@@ -135,9 +135,9 @@ class ReadoutMixin:
         return (s.P, s.R, s.V, s.W, self._energy_bodies, self._energy_masses, self._energy_inertia, g_vec,
                 pair_prox, pair_dist, col_pair, col_axis, col_sign, self.k_passive, self.passive_neutral,
                 self.rom_min, self.rom_max, self.k_stop, bool(self.options.muscles), *m._csc, m.theta0, m.f_max,
-                m.l_opt, c.k_n, c.d0, c.penetration, c.tangential_energy, self.box_k, s.bx, self._belt_state,
+                m.l_opt, c.energy, self.grips.energy, self.box_k, s.bx, self._belt_state,
                 float(self.belt_slack), self._webbing_tissue_stiffness, self._belt_on, self._energy_theta, m._work,
-                self._joint_work, out)
+                self._joint_work, self._pair_chart, out)
 
     def _energy_reference(self) -> dict[str, float]:
         """`energy` in numpy (the test oracle of the compiled routine)."""
@@ -154,7 +154,7 @@ class ReadoutMixin:
         gravity = -float(masses @ (com @ g))
         joints, theta = self._passive_joint_energy(st.q)
         muscles = self.muscles.passive_energy(theta) if self.options.muscles else 0.0
-        contacts = self.contacts.elastic_energy()
+        contacts = self.contacts.elastic_energy() + float(self.grips.energy.sum())
         bx = st.bx
         boxes = float((0.5 * self.box_k * bx * bx).sum())
         payout = np.maximum(self._belt_length - self._belt_locked_length - self.belt_slack - self._spool_out, 0.0)

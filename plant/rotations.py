@@ -5,7 +5,8 @@ conversions the occupant's construction needs: matrix -> quaternion (pybullet or
 Euler decomposition of a joint's target rotation into its DOF chain. Same algorithms as scipy 1.17 (the
 quaternion from the largest of trace / diagonal entries, normalised; Bernardes & Viollet 2022 for the Euler
 angles), so the results agree with scipy to rounding (tests/test_plant.py compares them).
-Not used per substep.
+The last two helpers, `chart_rotvec` and `inverse_left_jacobian`, are the numpy forms of the joint kernel's
+coordinates (plant/kernels.py `_relative_rotvec`, `_apply_inverse_jacobian`), vectorised over joints.
 """
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ import math
 
 import numpy as np
 
-__all__ = ["matrix_to_quat", "rotvec_to_quat", "quat_to_intrinsic_euler"]
+__all__ = ["matrix_to_quat", "rotvec_to_quat", "quat_to_intrinsic_euler", "chart_rotvec", "inverse_left_jacobian"]
 
 _AXIS_INDEX = {"X": 0, "Y": 1, "Z": 2}
 
@@ -88,3 +89,33 @@ def quat_to_intrinsic_euler(quat, seq: str) -> list[float]:
         elif x > math.pi:
             angles[n] = x - 2.0 * math.pi
     return angles
+
+
+def chart_rotvec(quat: np.ndarray, chart: np.ndarray) -> np.ndarray:
+    """Rotation vectors (n, 3) of quaternions (n, 4) (x, y, z, w; any norm and sign) on continuous charts (n, 4):
+    each quaternion takes the sign of the hemisphere of its chart (the unit quaternion of the last call, updated
+    in place), and r = 2 atan2(|v|, w) v / |v|, so that r turns continuously through |r| = pi instead of flipping
+    to -r. With identity charts this is the principal branch (|r| <= pi, the FMU's definition)."""
+    q = np.asarray(quat, dtype=np.float64)
+    q = np.where(((q * chart).sum(axis=1) < 0.0)[:, None], -q, q)
+    v, w = q[:, :3], q[:, 3]
+    vn = np.sqrt((v * v).sum(axis=1))
+    chart[:] = q / np.sqrt(vn * vn + w * w)[:, None]
+    return v * (2.0 * np.arctan2(vn, w) / np.maximum(vn, 1e-300))[:, None]
+
+
+def inverse_left_jacobian(r: np.ndarray) -> np.ndarray:
+    """J_l(r)^-1 (..., 3, 3) of rotation vectors r (..., 3), J_l the left Jacobian of SO(3)'s exponential map
+    (the relative angular velocity in the proximal frame is J_l(r) dr/dt): I - [r]x / 2 + c [r]x^2 with
+    c = 1/angle^2 - cot(angle/2) / (2 angle), its Taylor series below 0.05 rad (no 0/0 at zero)."""
+    r = np.asarray(r, dtype=np.float64)
+    angle = np.sqrt((r * r).sum(axis=-1))
+    small = angle < 0.05
+    a2 = angle * angle
+    half = np.where(small, 1.0, 0.5 * angle)
+    closed = (1.0 - half * np.cos(half) / np.sin(half)) / np.where(small, 1.0, a2)
+    c = np.where(small, 1.0 / 12.0 + a2 * (1.0 / 720.0 + a2 * (1.0 / 30240.0)), closed)
+    K = np.zeros(r.shape + (3,))
+    K[..., 0, 1], K[..., 0, 2], K[..., 1, 2] = -r[..., 2], r[..., 1], -r[..., 0]
+    K[..., 1, 0], K[..., 2, 0], K[..., 2, 1] = r[..., 2], -r[..., 1], r[..., 0]
+    return np.eye(3) - 0.5 * K + c[..., None, None] * (K @ K)

@@ -38,7 +38,9 @@ from reference.kinematics import rotation_matrix
 from .body import build_segments
 from .muscles import MuscleModel, moment_arms
 from .options import FOOT_PLATE_ANGLE_RANGE, PlantOptionError, PlantOptions, read_joint_properties
-from .rotations import matrix_to_quat, quat_to_intrinsic_euler, rotvec_to_quat
+from .rotations import chart_rotvec, inverse_left_jacobian, matrix_to_quat, quat_to_intrinsic_euler, rotvec_to_quat
+from .stops import STOP_HC_ALPHA, stop_elastic, stop_energy, stop_penetration
+from .substep import identity_charts
 
 AXIS_VECTORS = {"x": np.array([1.0, 0.0, 0.0]), "y": np.array([0.0, 1.0, 0.0]), "z": np.array([0.0, 0.0, 1.0])}
 CHAIN_ORDER = {"z": 0, "x": 1, "y": 2}      # flexion-type axis nearest the proximal segment
@@ -263,6 +265,7 @@ class SkeletonMixin:
         self.col_axis = np.array(col_axis, dtype=np.intp)
         self.col_sign = np.array(col_sign, dtype=np.float64)
         self.k_passive, self.c_passive, self.k_stop = np.array(ext_k), np.array(ext_c), np.array(ext_s)
+        self.stop_alpha = STOP_HC_ALPHA          # s/rad, the stops' Hunt-Crossley damping (plant/stops.py)
         self.rom_min, self.rom_max = np.array(ext_lo), np.array(ext_hi)
         self.pivot_cols = pivot_cols
         self.pivot_joint = np.array(pivot_joint, dtype=np.intp)
@@ -499,26 +502,11 @@ class SkeletonMixin:
         for i, jj in enumerate(self.composite_joints):
             col_row[self.chains[jj]] = n_piv + i
         self._col_row = col_row
-        # composites: (lower, upper) pivots and, per joint, the columns of the controlled rotations, the lower and
-        # the upper pivot in axis order x, y, z (each multi-pivot joint has all three rotations)
-        comp = []
-        for jj in self.composite_joints:
-            lower, upper = self.joint_pivots[jj]
-            by_axis = lambda cols: [next(c for c in cols if self.col_axis[c] == a) for a in range(3)]  # noqa: E731
-            ctrl = by_axis(self.chains[jj])
-            comp.append((lower, upper, ctrl, by_axis(self.pivot_cols[lower]), by_axis(self.pivot_cols[upper])))
-        self._composites = comp
-        self._comp_lower = np.array([c[0] for c in comp], dtype=np.intp)
-        self._comp_upper = np.array([c[1] for c in comp], dtype=np.intp)
-        self._comp_ctrl = np.array([c[2] for c in comp], dtype=np.intp)            # (n_comp, 3) by axis
-        self._comp_lower_cols = np.array([c[3] for c in comp], dtype=np.intp)
-        self._comp_upper_cols = np.array([c[4] for c in comp], dtype=np.intp)
-        sgn = self.col_sign[self._comp_ctrl]                                       # (n_comp, 3) by axis
-        self._comp_sign_outer = sgn[:, :, None] * sgn[:, None, :]                  # s_c s_j
+        # composites: the (lower, upper) pivots of each multi-pivot joint
+        self._composites = [tuple(self.joint_pivots[jj]) for jj in self.composite_joints]
+        self._comp_lower = np.array([c[0] for c in self._composites], dtype=np.intp)
+        self._comp_upper = np.array([c[1] for c in self._composites], dtype=np.intp)
         self._pivot_dof_joint = self.pivot_joint[self.dof_slot[:, 0]]              # anatomical joint of each DOF
-        self._dof_in_upper = np.full(n_dof, -1, dtype=np.intp)                     # composite index of upper DOFs
-        for i, (_, upper, *_r) in enumerate(comp):
-            self._dof_in_upper[self.dof_slot[:, 0] == upper] = i
         self._precompute_kinematics()
         self._precompute_substep_maps()
         self._kbuf = {"q": np.zeros(n_dof + 1), "qd": np.zeros(n_dof + 1), "cs": np.zeros((n_piv, 3, 2)),
@@ -591,9 +579,11 @@ class SkeletonMixin:
 
         Pivot p: R_p = prod_k Rot(a_k, q_k) over its chain, a_k in the pivot's proximal frame. A multi-pivot
         joint: R = R_lower R_upper, the upper pivot's axes rotated by R_lower into the proximal body part's
-        frame. theta_c = sign_c * component axis_c of the rotation vector of R (pivot or joint); omega_c likewise
-        of the relative angular velocity sum_k a_k qd_k; G[k, c] = sign_c (a_k)[axis_c] for the DOFs k that
-        make up column c."""
+        frame. Each of these rows has the coordinates r = the rotation vector of R on its continuous chart
+        (`_reference_chart`), whose rates are dr/dt = J_l(r)^-1 w, w = sum_k a_k qd_k the relative angular
+        velocity in the row's proximal frame. theta_c = sign_c r_axis_c, omega_c = sign_c (dr/dt)_axis_c, and
+        G[k, c] = sign_c (J_l(r)^-1 a_k)[axis_c] for the DOFs k that make up column c: by virtual work the
+        coordinate torques tau enter DOF k as Q_k = a_k . J_l^-T tau."""
         n_piv, n_dof = len(self.pivot_cols), self.n_links
         R_piv, axes_piv = [], np.zeros((n_dof, 3))
         for p in range(n_piv):
@@ -612,7 +602,8 @@ class SkeletonMixin:
             R_rows.append(R_piv[lower] @ R_piv[upper])
             up = self.dof_slot[:, 0] == upper
             axes_ctrl[up] = axes_piv[up] @ R_piv[lower].T
-        rv = np.array([_rotvec_of_matrix(R) for R in R_rows])
+        rv = chart_rotvec(np.array([matrix_to_quat(R) for R in R_rows]), self._reference_chart)
+        J_inv = inverse_left_jacobian(rv)
         theta = self.col_sign * rv[self._col_row, self.col_axis]
         G = np.zeros((n_dof, self.n_cols))
         for c in range(self.n_cols):
@@ -623,7 +614,7 @@ class SkeletonMixin:
                 lower, upper = self._composites[row - n_piv][:2]
                 ks = np.concatenate([self.slots[p][self.slots[p] < n_dof] for p in (lower, upper)])
                 axes = axes_ctrl
-            G[ks, c] = self.col_sign[c] * axes[ks, self.col_axis[c]]
+            G[ks, c] = self.col_sign[c] * (axes[ks] @ J_inv[row].T)[:, self.col_axis[c]]
         return theta, qd @ G, G
 
 
@@ -714,29 +705,39 @@ class SkeletonMixin:
         A[:, 0, 0] = self._slot_axis[:, 0]
         A[:, 1, 0:3] = self._a1_coef
         A[:, 2, 3:9] = self._a2_coef
-        rows, cols, W = [], [], []
-        for P, pcols in enumerate(self.pivot_cols):
-            for sl in range(3):
-                k = slots[P, sl]
-                if k >= n_dof:
-                    continue
-                for col in pcols:
-                    w = np.zeros((n_piv, 9))
-                    w[P] = self.col_sign[col] * A[P, sl, :, self.col_axis[col]]
-                    rows.append(k)
-                    cols.append(col)
-                    W.append(w.reshape(-1))
-        self._G_B = np.array(W)                                   # (nnz, n_pivots * 9)
-        self._G_pos = np.array(rows) * n_cols + np.array(cols)
+        self._axis_A = A                                          # full axes: A . features
+        # the entries of G: DOF k of row (pivot or composite) e, with its axis in the row's proximal frame (an
+        # upper pivot's DOF of a composite: rotated by R_lower, composite index in entry_upper, else -1); each
+        # column c of the row takes component axis_c of J_l(r_row)^-1 a_k, times sign_c
+        entry_dof, entry_row, entry_upper = [], [], []
+        for P in range(n_piv):
+            for k in slots[P][slots[P] < n_dof]:
+                entry_dof.append(k), entry_row.append(P), entry_upper.append(-1)
+        for i, (lower, upper, *_r) in enumerate(self._composites):
+            for piv, up in ((lower, -1), (upper, i)):
+                for k in slots[piv][slots[piv] < n_dof]:
+                    entry_dof.append(k), entry_row.append(n_piv + i), entry_upper.append(up)
+        entry_dof, entry_row, entry_upper = (np.array(v, dtype=np.intp) for v in (entry_dof, entry_row, entry_upper))
+        pos, pick, sign = [], [], []
+        for e, (k, row) in enumerate(zip(entry_dof, entry_row)):
+            for col in np.flatnonzero(self._col_row == row):
+                pos.append(k * n_cols + col)
+                pick.append(3 * e + self.col_axis[col])
+                sign.append(self.col_sign[col])
+        self._entry_dof, self._entry_row = entry_dof, entry_row
+        self._entry_upper = np.flatnonzero(entry_upper >= 0)
+        self._entry_upper_comp = entry_upper[self._entry_upper]
+        self._G_pos, self._G_pick, self._G_sign = np.array(pos), np.array(pick), np.array(sign)
         self._G = np.zeros((n_dof, n_cols))
         self._quat_all = np.zeros((n_piv + len(self._composites), 4))
-        self._theta_pick = self._col_row * 4 + self.col_axis     # into the (n_rows, 4) quaternions
+        self._row_chart = identity_charts(n_piv + len(self._composites))
+        self._reference_chart = identity_charts(n_piv + len(self._composites))
 
 
     def _extended_kinematics(self, q: np.ndarray, qd: np.ndarray):
         """theta (n_cols), omega (n_cols) and the map G (n_dof, n_cols) with Q = G tau: the same quantities as
-        `_extended_reference` (equal to rounding, tested), in a fixed small number of numpy calls. G is a
-        buffer, overwritten by the next call."""
+        `_extended_reference` (equal to rounding, tested; its own charts `_row_chart`), in a fixed small number
+        of numpy calls. G is a buffer, overwritten by the next call."""
         n, n_piv = self.n_links, len(self.pivot_cols)
         T, half = self._trig, self._half_q
         np.multiply(q, 0.5, out=half)
@@ -749,18 +750,19 @@ class SkeletonMixin:
         Qall[:n_piv] = self._quat_B.dot(T[I[0]] * T[I[1]] * T[I[2]]).reshape(-1, 4)   # (n_piv, 4) = (v, w)
         q_lower = Qall[self._comp_lower]
         Qall[n_piv:] = _qmul(q_lower, Qall[self._comp_upper])                       # R = R_lower R_upper
-        v, w = Qall[:, :3], Qall[:, 3]
-        vn = np.sqrt((v * v).sum(axis=1))
-        f = np.copysign(2.0 * np.arctan2(vn, np.abs(w)) / np.maximum(vn, 1e-300), w)
-        theta = (self.col_sign * f[self._col_row]) * Qall.reshape(-1)[self._theta_pick]
+        rv = chart_rotvec(Qall, self._row_chart)
+        theta = self.col_sign * rv[self._col_row, self.col_axis]
+        # each DOF's axis in its pivot's proximal frame, linear in the chain's features; an upper pivot's DOF of
+        # a composite rotated into the lower pivot's proximal frame
+        features = (T[self._feat_a] * T[self._feat_b]).reshape(n_piv, 9)
+        axes = np.einsum("pstj,pt->psj", self._axis_A, features)[self.dof_slot[:, 0], self.dof_slot[:, 1]]
+        vec = axes[self._entry_dof]
+        if len(self._entry_upper):
+            Rl = _quat_matrix(q_lower)                                                # (n_comp, 3, 3)
+            vec[self._entry_upper] = np.einsum("eij,ej->ei", Rl[self._entry_upper_comp], vec[self._entry_upper])
+        mapped = np.einsum("eij,ej->ei", inverse_left_jacobian(rv)[self._entry_row], vec)
         G = self._G
-        G.flat[self._G_pos] = self._G_B.dot(T[self._feat_a] * T[self._feat_b])
-        # controlled rotations of the multi-pivot joints: G[k, j] = G[k, lower_j] (lower DOFs) +
-        # sum_c G[k, upper_c] s_c s_j R_lower[axis_j, axis_c] (upper DOFs)
-        Rl = _quat_matrix(q_lower)                                                    # (n_comp, 3, 3)
-        Mc = np.swapaxes(Rl, 1, 2) * self._comp_sign_outer                            # [i, c, j]
-        for i in range(len(self._composites)):
-            G[:, self._comp_ctrl[i]] = G[:, self._comp_lower_cols[i]] + G[:, self._comp_upper_cols[i]].dot(Mc[i])
+        G.flat[self._G_pos] = self._G_sign * mapped.reshape(-1)[self._G_pick]
         omega = qd.dot(G)
         return theta, omega, G
 
@@ -779,29 +781,35 @@ class SkeletonMixin:
         return X[0], X[1], st
 
 
-    def _passive_torques(self, theta: np.ndarray):
-        """Passive joints on the extended columns: linear spring about the reference posture, progressive soft
-        stops; static torque and the damping coefficient."""
-        # soft stops: x = clip(theta, min, max) - theta is the excess below min (> 0) or minus the excess above max
-        x = np.minimum(np.maximum(theta, self.rom_min), self.rom_max) - theta
-        static = self.k_stop * (x * (1.0 + 10.0 * np.abs(x))) - self.k_passive * (theta - self.passive_neutral)
-        C_p = self.c_passive + (0.02 * self.k_stop) * (x != 0.0)
-        return static, C_p
-
+    def _column_torques(self, theta: np.ndarray, omega: np.ndarray, muscle: tuple | None) -> np.ndarray:
+        """Torques (n_cols) of the passive joints (linear spring about the reference posture, damping,
+        progressive Hunt-Crossley stops, plant/stops.py) and the muscles (muscle = their (tau, static part,
+        damping) or None), the velocity terms taken over the substep: the exact decay of a column of inertia
+        I_eff (kernels.joint_forces)."""
+        x = stop_penetration(theta, self.rom_min, self.rom_max)
+        stop = stop_elastic(self.k_stop, x)
+        C_stop = self.stop_alpha * stop
+        static = -self.k_passive * (theta - self.passive_neutral)
+        C = self.c_passive + C_stop
+        dyn = -(self.c_passive * omega)
+        if muscle is not None:
+            tau_m, tau_m_static, C_m = muscle
+            static = static + tau_m_static
+            dyn = dyn + (tau_m - tau_m_static)
+            C = C + C_m
+        x_damp = C * self._h / self.I_eff     # (kernels.joint_forces: the exact decay over the substep)
+        den = np.where(x_damp > 1e-8, x_damp / -np.expm1(-np.where(x_damp > 1e-8, x_damp, 1.0)), 1.0 + 0.5 * x_damp)
+        side = np.sign(x)
+        # the stop pushes towards the range, m = f (1 + alpha dp/dt) >= 0 with dp/dt = -sign(x) omega
+        push = np.maximum(stop - side * C_stop * omega / den, 0.0)
+        return static + dyn / den + side * push
 
     def _joint_forces_reference(self, q, qd, with_bias: bool = True):
         """Straightforward version of `_joint_forces` (a test oracle): DOF forces Q, theta and tau."""
         theta, omega, G = self._extended_reference(q, qd)
         n = self._n_rot
-        tau_static, C = self._passive_torques(theta)
-        tau_dyn = -C * omega
-        if self.options.muscles:
-            tau_m, tau_m_static, C_m = self.muscles.joint_torques(self._activation, theta, omega)
-            tau_static += tau_m_static
-            tau_dyn += tau_m - tau_m_static
-            C += C_m
-        # semi-implicit velocity terms: the damping torque is evaluated at the end-of-substep rate
-        tau = tau_static + tau_dyn / (1.0 + C * self._h / self.I_eff)
+        muscle = self.muscles.joint_torques(self._activation, theta, omega) if self.options.muscles else None
+        tau = self._column_torques(theta, omega, muscle)
         Q = G @ tau
         if with_bias:
             Q = Q + self._bias
@@ -815,15 +823,8 @@ class SkeletonMixin:
         `_joint_forces_reference` to rounding (tested), in fewer numpy calls."""
         theta, omega, G = self._extended_kinematics(q, qd)
         n = self._n_rot
-        tau_static, C = self._passive_torques(theta)
-        tau_dyn = -(C * omega)
-        if self.options.muscles:
-            tau_m, tau_m_static, C_m = self.muscles.substep_torques(self._activation, theta, omega)
-            tau_static += tau_m_static
-            tau_dyn += tau_m - tau_m_static
-            C += C_m
-        # semi-implicit velocity terms: the damping torque is evaluated at the end-of-substep rate
-        tau = tau_static + tau_dyn / (1.0 + C * self._h / self.I_eff)
+        muscle = self.muscles.substep_torques(self._activation, theta, omega) if self.options.muscles else None
+        tau = self._column_torques(theta, omega, muscle)
         Q = G.dot(tau)
         if with_bias:
             Q += self._bias
@@ -834,8 +835,6 @@ class SkeletonMixin:
         """Elastic energy (J) of the passive joints (springs and stops, on the extended columns) at DOF state
         q, and the extended columns' angles there (for the muscles' passive energy)."""
         theta = self._extended_kinematics(q, np.zeros_like(q))[0]
-        x = np.minimum(np.maximum(theta, self.rom_min), self.rom_max) - theta
-        ax = np.abs(x)
-        energy = float((0.5 * self.k_passive * (theta - self.passive_neutral) ** 2
-                        + self.k_stop * (0.5 * ax * ax + (10.0 / 3.0) * ax ** 3)).sum())
+        x = stop_penetration(theta, self.rom_min, self.rom_max)
+        energy = float((0.5 * self.k_passive * (theta - self.passive_neutral) ** 2 + stop_energy(self.k_stop, x)).sum())
         return energy, theta.copy()

@@ -30,6 +30,13 @@ log = logging.getLogger(__name__)
 TIMERS = ("state", "joint_forces", "environment", "apply", "readouts")
 
 
+def identity_charts(n: int) -> np.ndarray:
+    """n unit quaternions (x, y, z, w) of the identity: the charts of rotation vectors on the principal branch."""
+    charts = np.zeros((n, 4))
+    charts[:, 3] = 1.0
+    return charts
+
+
 class SubstepState:
     """The occupant's and the boxes' state at one instant, and the bodies' kinematics computed from it."""
 
@@ -80,6 +87,9 @@ class SubstepMixin:
         self._seg_offset[0] = -np.asarray(self.pelvis_com, float)
         self._fk_work = np.zeros((kernels.FK_WORK_ROWS, 3))
         self._readout_work = kernels.readout_work(len(amap.proximal))
+        # each anatomical joint's continuous chart of its rotation vector (kernels._relative_rotvec): the
+        # unit quaternion of the last read-out, identity to start with (the principal branch, |r| < pi)
+        self._joint_chart = identity_charts(len(amap.proximal))
         self._readout_const = (self._seg_body, self._seg_offset, float(NODE_SPACING),
                                np.asarray(amap.proximal, np.int64), np.asarray(amap.distal, np.int64),
                                np.asarray(amap.joint_of_rotation, np.int64), np.asarray(amap.axis, np.int64),
@@ -96,7 +106,7 @@ class SubstepMixin:
         F = c._F
         self._env_const = dict(
             c_body=body_of[self._contact_body], c_local=np.ascontiguousarray(self._contact_local, float),
-            c_surface=np.asarray(c.surface_of, np.int64), c_radius=c.radius, c_kn=c.k_n, c_d0=c.d0, c_cn=c.c_n, c_kt=c.k_t,
+            c_surface=np.asarray(c.surface_of, np.int64), c_radius=c.radius, c_kn=c.k_n, c_d0=c.d0, c_alpha=c.alpha, c_cn=c.c_n, c_kt=c.k_t,
             c_ct=c.c_t, c_mu=c.mu, s_frame=np.ascontiguousarray(F), s_lo=np.ascontiguousarray(c._lo),
             s_hi=np.ascontiguousarray(c._hi), box_anchor=self.box_anchor, box_disp=np.ascontiguousarray(self._box_disp),
             g_body=body_of[self._grip_body], g_local=np.ascontiguousarray(self._grip_local), g_frame=g.frames,
@@ -104,11 +114,12 @@ class SubstepMixin:
             palm_of=np.where((self._contact_plate >= 0) & (self._contact_plate < 2), self._contact_plate, -1),
             b_body=body_of[[1, 0]], b_via=np.ascontiguousarray(self._belt_via), b_ends=self._belt_ends,
             b_on=self._belt_on.astype(np.uint8),
-            box_neg_k=self._box_neg_k, box_c=self.box_c, box_chain_mass=np.asarray(self._box_chain_mass, float))
+            box_neg_k=self._box_neg_k, box_c=self._box_c_step, box_chain_mass=np.asarray(self._box_chain_mass, float))
         self._grip_flags = np.zeros(1, dtype=np.uint8)
         self._belt_par = np.column_stack((self._belt_fixed_length, np.full(2, self.belt_slack), self.belt_stiffness,
                                           self._spool_stiffness, self._webbing_tissue_stiffness,
-                                          np.full(2, BELT_PRELOAD), np.full(2, BELT_DAMPING)))
+                                          np.full(2, BELT_PRELOAD), self._belt_alpha,
+                                          np.full(2, BELT_DAMPING)))
         # the belt's state (length, locked length, spool-out) in one array the kernel updates; the attributes
         # environment.py and readouts.py use are views of its columns
         self._belt_state = np.column_stack((self._belt_length, self._belt_locked_length, self._spool_out))
@@ -153,6 +164,7 @@ class SubstepMixin:
         joint_of = {(int(seg_body[a]), int(seg_body[b])): J for J, (a, b) in enumerate(zip(jprox, jdist))}
         self._pair_joint = as_int([joint_of.get(e, -1) for e in pairs])
         self._no_bias = np.zeros(self.n_links)
+        self._pair_chart = identity_charts(len(pairs))      # each pair's continuous chart (as _joint_chart)
 
     def _joint_args(self, s: SubstepState, activation: np.ndarray, with_bias: bool = True,
                     reuse_rotations: bool | None = None) -> tuple:
@@ -162,11 +174,11 @@ class SubstepMixin:
         m = self.muscles
         theta, omega, tau, Q = self._joint_out
         return (s.R, s.W, s.axis_w, *self._joint_const, self.k_passive, self.passive_neutral,
-                self.rom_min, self.rom_max, self.k_stop, self.c_passive, self.I_eff, self._h,
+                self.rom_min, self.rom_max, self.k_stop, self.stop_alpha, self.c_passive, self.I_eff, self._h,
                 len(theta) if self.options.muscles else 0, activation, m.f_max, m.v_max,
                 m._inv_lopt, m.theta0, *m._csc, self._bias if with_bias else self._no_bias,
                 theta, omega, tau, Q, *m._out, m._work, self._joint_work, self._pair_joint, self._readout_work,
-                s.has_readouts if reuse_rotations is None else reuse_rotations)
+                s.has_readouts if reuse_rotations is None else reuse_rotations, self._pair_chart, self._joint_chart)
 
     def _joint_forces_compiled(self, with_bias: bool = True):
         """`_joint_forces(q, qd)` (plant/skeleton.py) in one compiled call from the substep state's kinematics:
@@ -308,16 +320,27 @@ class SubstepMixin:
             code = compiled.substeps(d, n, self._compiled.clock)
         self._compiled_done(code)
 
-    def _forget_state(self) -> None:
-        """Drop the cached state (after pybullet's state was changed from outside, e.g. resetJointState)."""
+    def _forget_state(self, continuous: bool = False) -> None:
+        """Drop the cached state (after pybullet's state was changed from outside, e.g. resetJointState). The
+        rotation vectors' charts start again from the principal branch (a state set from outside has no past to
+        be continuous with), unless `continuous`: the new state is a small step from the last."""
         self._state_cache = None
+        if not continuous:
+            self._reset_charts()
+
+    def _reset_charts(self) -> None:
+        """Every continuous chart of a rotation vector back to the identity (kernels._relative_rotvec)."""
+        for chart in (self._joint_chart, getattr(self, "_pair_chart", None), getattr(self, "_row_chart", None),
+                      getattr(self, "_reference_chart", None)):
+            if chart is not None:
+                chart[:] = identity_charts(len(chart))
 
     def _readout_state(self) -> SubstepState:
         """The current state with its segment origins, nodes and joint angles."""
         s = self._state()
         if not s.has_readouts:
             kernels.segment_readouts(s.P, s.R, s.pivot, *self._readout_const, s.origins, s.nodes, s.theta,
-                                     self._readout_work)
+                                     self._readout_work, self._joint_chart)
             s.has_readouts = True
         return s
 
@@ -353,14 +376,14 @@ class SubstepMixin:
         path)."""
         c, g, k, out = self.contacts, self.grips, self._env_const, self._env_out
         return (
-            s.P, s.R, s.V, s.W, s.pivot, s.axis_w, self._fk_parent, s.bx, s.bxd, g_vec,
-            k["c_body"], k["c_local"], k["c_surface"], k["c_radius"], k["c_kn"], k["c_d0"], k["c_cn"], k["c_kt"], k["c_ct"],
+            s.P, s.R, s.V, s.W, s.pivot, s.axis_w, self._fk_parent, s.bx, s.bxd, g_vec, self._h,
+            k["c_body"], k["c_local"], k["c_surface"], k["c_radius"], k["c_kn"], k["c_d0"], k["c_alpha"], k["c_cn"], k["c_kt"], k["c_ct"],
             k["c_mu"], k["s_frame"], k["s_lo"], k["s_hi"], k["box_anchor"], k["box_disp"], c.anchor, c.stuck,
             k["g_body"], k["g_local"], k["g_frame"], k["g_limit"], k["g_par"], g.anchor, g.anchor_R,
             self._grip_flags, k["palm_of"], k["b_body"], k["b_via"], k["b_ends"], k["b_on"], self._belt_par,
             self._belt_state,
             k["box_neg_k"], k["box_c"], k["box_chain_mass"],
-            out["c_force"], out["c_point"], c.normal_force, c.penetration, c.tangential_energy, g.force, g.torque,
+            out["c_force"], out["c_point"], c.normal_force, c.penetration, c.energy, g.force, g.torque, g.energy,
             self._plate_force, self._seat_force, self._belt_T, out["box_F"], out["Q"], out["base_wrench"],
             self._env_work)
 

@@ -91,12 +91,13 @@ def test_compiled_step_refuses_non_finite_activations_before_stepping():
         assert occ.step_path == "compiled"
         a = np.zeros(occ.n_muscles)
         a[3] = np.nan
+        h = occ._h
         with pytest.raises(ValueError, match="non-finite"):
-            occ.step(a, 0.001)
+            occ.step(a, h)
         with pytest.raises(ValueError, match="not a positive multiple"):
-            occ.step(np.zeros(occ.n_muscles), 0.0015)
+            occ.step(np.zeros(occ.n_muscles), 1.5 * h)
         assert occ.time == 0.0 and occ._n_substeps_done == 0
-        occ.step(np.zeros(occ.n_muscles), 0.002)
+        occ.step(np.zeros(occ.n_muscles), 2 * h)
         assert occ._n_substeps_done == 2
     finally:
         occ.close()
@@ -109,7 +110,7 @@ def test_falls_back_with_its_reason_when_the_c_api_cannot_be_located(monkeypatch
     try:
         assert occ.step_path == "python: no symbol table (stripped build)"
         assert "stripped build" in caplog.text
-        occ.step(np.zeros(occ.n_muscles), 0.001)
+        occ.step(np.zeros(occ.n_muscles), occ._h)
         assert occ._n_substeps_done == 1
     finally:
         occ.close()

@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 
 from cosim.scenario import ScenarioError, load_scenario, paper_scenario, scenario_from_dict
+from plant.options import PlantOptions
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -72,7 +73,8 @@ def test_cli_rejects_a_bad_scenario_before_running(tmp_path: Path) -> None:
 @pytest.mark.parametrize("data, key", [
     ({"plant": {"no_such_option": 1}}, "plant.no_such_option"),
     ({"plant": {"belt": "five_point"}}, "plant.belt"),
-    ({"time": {"step": 0.0015}}, "time.step"),
+    ({"time": {"step": 0.0015}, "plant": {"substep": 0.001}}, "time.step"),
+    ({"time": {"step": 1.5 * PlantOptions().substep}}, "time.step"),
 ])
 def test_bad_plant_options_are_rejected_before_running(data: dict, key: str, tmp_path: Path) -> None:
     with pytest.raises(ScenarioError, match=f"'{key}'"):
@@ -81,7 +83,7 @@ def test_bad_plant_options_are_rejected_before_running(data: dict, key: str, tmp
 
 def test_plant_substep_follows_a_short_communication_step(tmp_path: Path) -> None:
     assert scenario_from_dict({"time": {"step": 0.00025}}, tmp_path).plant_options["substep"] == 0.00025
-    assert scenario_from_dict({}, tmp_path).plant_options["substep"] == 0.001
+    assert scenario_from_dict({}, tmp_path).plant_options["substep"] == PlantOptions().substep
 
 
 def test_the_readme_scenario_example_is_valid(tmp_path: Path) -> None:

@@ -102,13 +102,13 @@ def test_environment_kernel_equals_numpy_reference_on_random_states(occupant):
             before = _model_state(occ)
             ref = occ._environment_forces_reference(g_vec)
             expected = (occ.contacts.normal_force.copy(), occ.contacts.penetration.copy(),
-                        occ.contacts.tangential_energy.copy(), occ.contacts.anchor.copy(), occ.contacts.stuck.copy(),
+                        occ.contacts.energy.copy(), occ.contacts.anchor.copy(), occ.contacts.stuck.copy(),
                         occ._plate_force.copy(), occ._seat_force.copy(), occ._belt_T.copy(), occ.grips.force.copy(),
                         occ.grips.torque.copy(), occ.grips.anchor.copy(), occ.grips.anchor_R.copy(),
                         occ._belt_state.copy())
             _restore_model_state(occ, before)
             occ._environment_forces(g_vec)
-            got = (occ.contacts.normal_force, occ.contacts.penetration, occ.contacts.tangential_energy,
+            got = (occ.contacts.normal_force, occ.contacts.penetration, occ.contacts.energy,
                    occ.contacts.anchor, occ.contacts.stuck, occ._plate_force, occ._seat_force, occ._belt_T,
                    occ.grips.force, occ.grips.torque, occ.grips.anchor, occ.grips.anchor_R, occ._belt_state)
             for name, e, g in zip(("normal", "penetration", "energy", "anchor", "stuck", "plate", "seat", "belt",

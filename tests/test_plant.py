@@ -162,9 +162,19 @@ def test_single_muscle_in_the_plant():
         occ.close()
 
 
+def _left_jacobian(r: np.ndarray) -> np.ndarray:
+    """J_l(r) = I + (1 - cos t) / t^2 [r]x + (t - sin t) / t^3 [r]x^2 (the exponential map's left Jacobian),
+    written independently of plant/rotations.py (which gives its inverse in closed form)."""
+    t = float(np.linalg.norm(r))
+    K = np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
+    return np.eye(3) + (1.0 - math.cos(t)) / t ** 2 * K + (t - math.sin(t)) / t ** 3 * (K @ K)
+
+
 def test_torque_mapping_matches_equal_and_opposite_external_torques():
-    """Q_k = T . a_k (our generalised forces) equals applying +T on the distal and -T on the proximal segment
-    as world-frame external torques (pybullet applyExternalTorque, WORLD_FRAME)."""
+    """Q_k = J_l(r)^-T tau . a_k (our generalised forces of coordinate torques tau, conjugate to the rotation
+    vector r) equals applying +T on the distal and -T on the proximal segment as world-frame external torques
+    (pybullet applyExternalTorque, WORLD_FRAME), T = R_prox J_l(r)^-T tau with r from scipy's Rotation."""
+    from scipy.spatial.transform import Rotation
     occs = [Occupant(Pulse.none(), PlantOptions(settle_time=0.05, release_time=0.0), t_start=0.0) for _ in range(2)]
     try:
         tau = np.zeros(36)
@@ -185,7 +195,8 @@ def test_torque_mapping_matches_equal_and_opposite_external_torques():
             prox, dist = TABLES.joints["proximal"][j], TABLES.joints["distal"][j]
             e = np.zeros(3)
             e[axis[j]] = 1.0
-            T_world = frames[body[prox]] @ (sign[j] * tau[j] * e)
+            r = Rotation.from_matrix(frames[body[prox]].T @ frames[body[dist]]).as_rotvec()
+            T_world = frames[body[prox]] @ np.linalg.solve(_left_jacobian(r).T, sign[j] * tau[j] * e)
             pb.applyExternalTorque(b.occ, link[dist], T_world.tolist(), pb.WORLD_FRAME, physicsClientId=b._cid)
             pb.applyExternalTorque(b.occ, link[prox], (-T_world).tolist(), pb.WORLD_FRAME, physicsClientId=b._cid)
         pb.setJointMotorControlArray(b.occ, b.dofs, pb.TORQUE_CONTROL, forces=[0.0] * b.n_links, physicsClientId=b._cid)
@@ -356,7 +367,9 @@ def test_box_force_matches_contact_force_in_pedal_push():
         # the hands (palm contact + grip) likewise, to the force of the boxes' own damping (the hands drift slowly
         # while the leg pushes: c ~ 350 N s/m at a few cm/s), which the deformation-based estimate leaves out
         assert np.all(np.abs(hb - hc)[50:] <= 0.05 * hc[50:] + 15.0), np.abs(hb - hc)[50:].max()
-        use = contact > 50.0
+        # the foot likewise: Eq. A1 reads the spring, so it misses the box's damping force c v = (c / k) dF/dt, about
+        # 7 N while the push ramps at 4 kN/s; from 150 N on that is within 5 %
+        use = contact > 150.0
         assert use.sum() > 200
         assert est.max() > 400.0                                      # the pedal force target is reachable
         rel = np.abs(est[use] - contact[use]) / contact[use]
@@ -494,7 +507,9 @@ def test_step_rejects_non_multiple_dt():
     occ = Occupant(Pulse.none(), PlantOptions(settle_time=0.02, release_time=0.0), t_start=0.0)
     try:
         with pytest.raises(ValueError):
-            occ.step(np.zeros(occ.n_muscles), 0.0005)
+            occ.step(np.zeros(occ.n_muscles), 0.5 * occ._h)
+        with pytest.raises(ValueError):
+            occ.step(np.zeros(occ.n_muscles), 1.5 * occ._h)
         with pytest.raises(ValueError):
             occ.step(np.zeros(occ.n_muscles - 1), 0.001)
         occ.step(np.zeros(occ.n_muscles), 0.003)

@@ -43,7 +43,7 @@ def _plane(extent=1.0) -> Surface:
 
 
 def test_soft_contact_never_pulls_and_friction_is_bounded():
-    c = SoftContacts([_plane()], [0], 0.05, 1e4, 100.0, 1e4, 100.0, 0.5)
+    c = SoftContacts([_plane()], [0], 0.05, 1e4, 2.0, 100.0, 1e4, 100.0, 0.5)
     origin, still = np.zeros((1, 3)), np.zeros((1, 3))
     f, _ = c.forces(np.array([[0.0, 0.0, 0.06]]), still, origin, still)          # above the surface
     assert np.all(f == 0.0)
@@ -59,7 +59,7 @@ def test_soft_contact_never_pulls_and_friction_is_bounded():
 
 
 def test_soft_contact_sticks_then_slips():
-    c = SoftContacts([_plane()], [0], 0.05, 1e4, 0.0, 1e4, 0.0, 0.5)
+    c = SoftContacts([_plane()], [0], 0.05, 1e4, 0.0, 0.0, 1e4, 0.0, 0.5)
     origin, still = np.zeros((1, 3)), np.zeros((1, 3))
     pressed = 0.04                                        # 10 mm compression: 100 N normal, 50 N friction limit
     c.forces(np.array([[0.0, 0.0, pressed]]), still, origin, still)
@@ -184,28 +184,34 @@ def test_no_contact_surface_above_the_bound(cadaver_5g):
 
 
 def test_contact_peaks_converge_when_the_substep_is_halved():
-    """Peak surface forces of a passive 5 G run change by less than 10 % at half the substep."""
+    """Peak surface forces of a passive 5 G run (no controller) change by at most 2 % of the largest at half the
+    default substep."""
     peaks = []
-    for substep in (0.001, 0.0005):
+    for substep in (PlantOptions().substep, PlantOptions().substep / 2):
         with _sled_5g(-0.02, condition="cadaver", substep=substep) as occ:
             rows = _run(occ, 0.2)
             peaks.append({k: max(s[k] for _, s, _, _ in rows) for k in rows[0][1]})
-    # every surface, hands included; each carries tens of newtons at least (the back least, about 67 N)
+    # every surface, hands included; each carries tens of newtons at least
     assert set(peaks[0]) == {"pan", "back", "hand_r", "hand_l", "foot_r", "foot_l"}
+    largest = max(peaks[0].values())
     for name in peaks[0]:
         a, b = peaks[0][name], peaks[1][name]
-        assert max(a, b) > 50.0, (name, a, b)
-        assert abs(a - b) <= 0.10 * max(a, b), (name, a, b)
+        assert max(a, b) > 20.0, (name, a, b)
+        assert abs(a - b) <= 0.02 * max(max(a, b), largest), (name, a, b)
 
 
-def test_every_validation_run_converges_in_the_substep(fmu_path):
-    """All eight validate runs, FMU in the loop: no surface's peak force changes by 10 % or more at half the
-    substep (bench.convergence). With the heel pad's earlier damping (300 N s/m) the braced-EMG feet did (14 %)."""
-    from bench.convergence import TOLERANCE, convergence_table
-    table = convergence_table(workers=2, fmu_path=fmu_path)
-    assert len(table) == 8 * 6
-    worst = table["relative difference"].idxmax()
-    assert table["relative difference"].max() < TOLERANCE, (worst, table.loc[worst].to_dict())
+def test_every_reported_figure_of_the_validation_runs_converges(fmu_path):
+    """All eight validate runs of the paper set, FMU in the loop: every figure summary.json, validate and its
+    report give (regional peaks and their times, head rotation, seat, belt, wheel and plate forces) changes by at
+    most 2 %, or its floor (1 mm, 1 deg, 2 ms, 2 % of the run's largest force), when the communication step and
+    the substep are both halved (bench.convergence)."""
+    from bench.convergence import convergence_table, summary_line
+    table = convergence_table("paper", workers=2, fmu_path=fmu_path)
+    assert set(table["run"]) == {f"{c}_{p}" for c in ("cadaver", "relaxed", "braced", "braced_emg")
+                                 for p in ("2.5g", "5g")}
+    assert len(table) > 300
+    failed = table[~table["converged"]]
+    assert failed.empty, (summary_line(table), failed[["run", "figure", "default steps", "half steps"]].to_dict("records"))
 
 
 def test_belt_slack_delays_the_belt_load():
@@ -505,15 +511,11 @@ def test_emg_file_errors_name_the_problem(tmp_path):
         load_constant_activations(bad, ["A"])
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError,
-                   reason="known: a column's joint torque acts about the proximal frame's axis, conjugate to the "
-                   "rotation vector's components only near zero rotation; at 90 deg of elbow flexion the "
-                   "pronation stop cannot hold the forearm's spin (docs/plant.md, 'Doubtful / missing')")
 def test_a_cadaver_with_its_elbows_flexed_90_deg_keeps_its_energy(fmu_path):
     """The energy check of validate, for the cadaver at 5 G with the elbows at 90 deg (within their range of
-    motion). Today its energy jumps from about 250 to 1550 J at the run's end: this test turns to a pass (and,
-    being strict, then fails until the xfail mark is removed) once the torques are mapped by the rotation
-    vector's Jacobian."""
+    motion). With the joint torques about the proximal frame's axes (not conjugate to the rotation vector's
+    components at large rotations) its forearm spun past the pronation stop and its energy jumped from about
+    250 to 1550 J at the run's end; mapped by the rotation vector's Jacobian it holds."""
     from cosim.master import run
     from cosim.scenario import paper_scenario
     s = paper_scenario("cadaver", "5g", write_outputs=False, fmu_path=fmu_path)

@@ -196,7 +196,7 @@ def test_a_pivot_stops_at_its_pmhs_range_under_a_large_moment():
     occ = occupant("cadaver", muscles=False, hold_bias=False, gravity=0.0)
     try:
         j = NAMES.index("neck.flexion_extension")
-        for _ in range(400):
+        for _ in range(round(0.4 / occ._h)):                  # 0.4 s
             q, qd, _ = occ._dof_state()
             Q, _, _ = occ._joint_forces(q, qd, with_bias=False)
             tau = np.zeros(occ.n_cols)
