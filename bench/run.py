@@ -303,6 +303,32 @@ def machine() -> str:
     return f"{cpu}, {os.cpu_count()} cores, Linux {platform.release()}, Python {platform.python_version()}"
 
 
+def convergence_rows(rows: list[dict[str, str]], report: dict[str, object], out_dir: Path, smoke: bool) -> None:
+    """Row 9: every reported figure of validate's eight runs in both scenario sets at the default steps against
+    half of them (bench.convergence): how many are within 2 % or their floor, and the worst. Each set's whole
+    table goes to convergence_<set>.md. Not run in smoke mode (the tests run the paper set)."""
+    from bench.convergence import SCENARIO_SETS, convergence_table, summary_line, worst_figure
+    if smoke:
+        rows.append({"#": "9", "measurement": "convergence of every reported figure (not run in smoke mode)",
+                     "median (p25–p75, n)": "", "unit": "", "budget": ""})
+        return
+    report["convergence"] = {}
+    for scenario_set in SCENARIO_SETS:
+        table = convergence_table(scenario_set, workers=2)
+        (out_dir / f"convergence_{scenario_set}.md").write_text(table.to_markdown(index=False, floatfmt=".4g") + "\n")
+        worst = worst_figure(table)
+        converged = int(table["converged"].sum())
+        report["convergence"][scenario_set] = {"figures": len(table), "converged": converged,
+                                               "summary": summary_line(table)}
+        rows.append({"#": "9", "measurement": f"{scenario_set} set: figures within 2 % (or their floor) when h and the "
+                                              f"substep are halved", "median (p25–p75, n)": f"{converged} of {len(table)}",
+                     "unit": "figures", "budget": "all"})
+        rows.append({"#": "9", "measurement": f"{scenario_set} set, worst: {worst['run']} {worst['figure']}",
+                     "median (p25–p75, n)": f"{worst['default steps']:.4g} -> {worst['half steps']:.4g} "
+                                            f"({100 * worst['relative change']:.1f} %)",
+                     "unit": worst["unit"], "budget": f"≤ {worst['tolerance']:.3g}"})
+
+
 def main(smoke: bool = False, output: Path | None = None) -> int:
     out_dir = output or REPO / "results" / "bench"
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -402,6 +428,8 @@ def main(smoke: bool = False, output: Path | None = None) -> int:
     report["throughput"] = throughput
     for what, value, unit, bound in throughput_rows(throughput):
         rows.append({"#": "8", "measurement": what, "median (p25–p75, n)": value, "unit": unit, "budget": bound})
+
+    convergence_rows(rows, report, out_dir, smoke)
 
     rss = peak_rss_mib()
     row("7", "master process peak resident memory", Stat.of([rss]), "MiB")
