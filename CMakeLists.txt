@@ -44,7 +44,7 @@ add_custom_command(
   WORKING_DIRECTORY "${CMAKE_SOURCE_DIR}"
   DEPENDS "${CMAKE_SOURCE_DIR}/modelDescription/generate.py" "${CMAKE_SOURCE_DIR}/modelDescription/tables.py"
           "${CMAKE_SOURCE_DIR}/modelDescription/documentation.py" "${CMAKE_SOURCE_DIR}/modelDescription/node_figure.py"
-          "${CMAKE_SOURCE_DIR}/modelDescription/version.py" "${CMAKE_SOURCE_DIR}/plant/body.py"
+          "${CMAKE_SOURCE_DIR}/modelDescription/version.py" "${CMAKE_SOURCE_DIR}/modelDescription/body.py"
           ${TABLE_FILES} "${MUSCLE_TABLE}"
   COMMENT "Generating modelDescription.xml and model_variables.h from the tables"
   VERBATIM)
@@ -177,7 +177,7 @@ add_custom_command(
   DEPENDS "${CMAKE_SOURCE_DIR}/modelDescription/fmi3.py" "${CMAKE_SOURCE_DIR}/modelDescription/generate.py"
           "${CMAKE_SOURCE_DIR}/modelDescription/tables.py" "${CMAKE_SOURCE_DIR}/modelDescription/documentation.py"
           "${CMAKE_SOURCE_DIR}/modelDescription/node_figure.py" "${CMAKE_SOURCE_DIR}/modelDescription/version.py"
-          "${CMAKE_SOURCE_DIR}/plant/body.py" ${TABLE_FILES} "${MUSCLE_TABLE}"
+          "${CMAKE_SOURCE_DIR}/modelDescription/body.py" ${TABLE_FILES} "${MUSCLE_TABLE}"
   COMMENT "Generating the FMI 3.0 modelDescription.xml and buildDescription.xml from the tables"
   VERBATIM)
 add_custom_target(generate_interface3 DEPENDS ${GEN3_OUTPUTS})

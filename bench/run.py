@@ -88,7 +88,7 @@ def bench_c(build_dir: Path, steps: int, repeats: int) -> dict[str, Stat]:
 
 # -- 2. the numpy reference controller --------------------------------------------------------------
 def bench_reference(steps: int, repeats: int) -> Stat:
-    from reference.controller import ReferenceController
+    from modelDescription._reference.controller import ReferenceController
     rng = np.random.default_rng(1)
     ctrl = ReferenceController({"mode": "total"})
     angles = 0.05 * rng.standard_normal((steps, 36))
@@ -113,7 +113,7 @@ def bench_reference(steps: int, repeats: int) -> Stat:
 def bench_fmpy(fmu_path: Path, steps: int, repeats: int, nodes_box: bool = False) -> tuple[Stat, int, int]:
     from cosim.fmu import ControllerFmu
     from modelDescription.tables import default_tables
-    from reference.kinematics import nodes_from_frames
+    from modelDescription.kinematics import nodes_from_frames
 
     with ControllerFmu(fmu_path, instance_name="bench") as fmu:
         outputs = fmu.names("activation.", "output")
@@ -150,7 +150,7 @@ def bench_microsteps(fmu_path: Path, steps: int, repeats: int, h: float = 1e-6) 
     results). At h = 1 µs, µs per step is also seconds of compute per simulated second."""
     from cosim.fmu import ControllerFmu
     from modelDescription.tables import default_tables
-    from reference.kinematics import nodes_from_frames, rotation_matrix
+    from modelDescription.kinematics import nodes_from_frames, rotation_matrix
 
     tables = default_tables()
     params = {"input_mode": "nodes", **{f"posture.kd.{j}": 0.05 for j in tables.joint_names}}

@@ -25,7 +25,7 @@ from modelDescription.tables import default_tables
 
 STANDARD_GRAVITY = 9.80665  # m/s^2, for the stamp in G
 
-# Drawn radii of the body parts (m). Illustration only: the physics uses plant/body.py.
+# Drawn radii of the body parts (m). Illustration only: the physics uses modelDescription/body.py.
 # Assumed, roughly the AM50 limb girths of the Hybrid III 50th male.
 PART_RADIUS = {"pelvis": 0.11, "thorax": 0.13, "scapula": 0.03, "upper_arm": 0.045, "forearm": 0.038,
                "hand": 0.03, "thigh": 0.075, "leg": 0.055, "foot": 0.035}
@@ -230,7 +230,7 @@ class Renderer:
             if kind == "hand":
                 b = a - HAND_LENGTH * y
             elif kind == "foot":
-                a = a - 0.05 * x - 0.06 * y           # heel, from the ankle (plant/body.py's foot geometry)
+                a = a - 0.05 * x - 0.06 * y           # heel, from the ankle (modelDescription/body.py's foot geometry)
                 b = a + FOOT_LENGTH * x
             elif kind == "head":
                 b = a

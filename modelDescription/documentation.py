@@ -55,10 +55,10 @@ def joint_table_html(t: Tables) -> str:
 
 
 def worked_example_html(t: Tables) -> str:
-    """The non-orthogonal nodes of the figure, through the FMU's own frame construction (reference.kinematics,
+    """The non-orthogonal nodes of the figure, through the FMU's own frame construction (modelDescription.kinematics,
     the numpy twin of the C code, equal to 1e-12 in the test suite)."""
     from modelDescription.node_figure import non_orthogonal_example
-    from reference.kinematics import body_frames
+    from modelDescription.kinematics import body_frames
 
     ex = non_orthogonal_example()
     good = body_frames(np.array([[ex["node1"], ex["node2"], ex["node3"]]]), ["forearm_r"])[0]

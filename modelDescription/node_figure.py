@@ -5,8 +5,8 @@
 Three panels: the anatomical reference posture seen from the right and from the front, with every body
 part's frame (X red, Y green, Z blue) and its three nodes as the occupant plant places them, and a
 body part of a finite-element mesh whose nodes are not on orthogonal axes (what the FMU accepts and
-what it does not). The body geometry is `plant.body.build_segments()` (de Leva 1996 scaled to the
-Hybrid III 50th male, see plant/body.py), so the figure follows the plant when the plant changes.
+what it does not). The body geometry is `modelDescription.body.build_segments()` (de Leva 1996 scaled to the
+Hybrid III 50th male, see modelDescription/body.py), so the figure follows the plant when the plant changes.
 """
 from __future__ import annotations
 
@@ -35,11 +35,11 @@ def reference_posture() -> dict[str, ReferenceBody]:
     origin (node 1) is its proximal pivot (thorax: the thoracic pivot; head: the upper cervical pivot); the
     plant's own links between body parts (neck link, abdomen) are drawn, not given nodes."""
     from modelDescription.tables import default_tables
-    from plant.body import build_segments
+    from modelDescription.body import build_segments
 
     segments = build_segments()
     parts = set(default_tables().bodies)
-    design: dict[str, np.ndarray] = {}          # origin of each segment's design frame (plant/body.py)
+    design: dict[str, np.ndarray] = {}          # origin of each segment's design frame (modelDescription/body.py)
 
     def design_origin(name: str) -> np.ndarray:
         if name not in design:

@@ -16,7 +16,8 @@ import math
 import numpy as np
 import pybullet as pb
 
-from .body import FOOT_PLATE_CENTRE, HAND_CONTACT_RADIUS
+from modelDescription.body import FOOT_PLATE_CENTRE, HAND_CONTACT_RADIUS
+
 from .contacts import Grips, SoftContacts, Surface, tissue_compression
 from .geometry import STEERING_COLUMN_ANGLE
 from .rotations import matrix_to_quat as _matrix_to_quat

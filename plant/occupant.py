@@ -16,7 +16,7 @@ import numpy as np
 import pybullet as pb
 
 from modelDescription.tables import Tables, default_tables, load_tables
-from reference.kinematics import JointAngleMap
+from modelDescription.kinematics import JointAngleMap
 
 from .environment import CONTACTS, EnvironmentMixin
 from .options import PlantOptions, read_joint_properties

@@ -7,9 +7,9 @@ import math
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
+from modelDescription.body import NECK_MASS
 from modelDescription.tables import default_tables
 
-from .body import NECK_MASS
 from .environment import TISSUE_UNLOADED_STIFFNESS_RATIO
 from .geometry import SEAT_BACK_RECLINE, SEAT_PAN_ANGLE
 from .muscles import TAU_ACT, TAU_DEACT

@@ -33,9 +33,9 @@ from pathlib import Path
 import numpy as np
 import pybullet as pb
 
-from reference.kinematics import rotation_matrix
+from modelDescription.body import build_segments
+from modelDescription.kinematics import rotation_matrix
 
-from .body import build_segments
 from .muscles import MuscleModel, moment_arms
 from .options import FOOT_PLATE_ANGLE_RANGE, PlantOptionError, PlantOptions, read_joint_properties
 from .rotations import matrix_to_quat, quat_to_intrinsic_euler, rotvec_to_quat

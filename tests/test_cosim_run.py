@@ -91,7 +91,7 @@ def test_missing_or_broken_fmu_is_named(tmp_path: Path) -> None:
 
 
 def test_replay_matches_the_reference_controller(fmu_path: Path, tables) -> None:
-    from reference.controller import ReferenceController
+    from modelDescription._reference.controller import ReferenceController
 
     rng = np.random.default_rng(7)
     n = 50

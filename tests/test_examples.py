@@ -15,7 +15,7 @@ from cosim import load_scenario, paper_scenario, run
 from cosim.scenario import CONDITION_MODES, DEFAULT_SCENARIO, EXAMPLES, PAPER_PULSES, ScenarioError
 from cosim.sled_pulse import pulse_title
 from modelDescription.tables import Tables
-from reference.kinematics import joint_angles_from_nodes
+from modelDescription.kinematics import joint_angles_from_nodes
 
 REPO = Path(__file__).resolve().parents[1]
 FMPY_CLI = [str(Path(sys.executable).parent / "fmpy")]

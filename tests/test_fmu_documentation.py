@@ -13,7 +13,7 @@ import pytest
 
 from modelDescription.node_figure import non_orthogonal_example, reference_posture
 from modelDescription.tables import Tables
-from reference.kinematics import nodes_from_frames
+from modelDescription.kinematics import nodes_from_frames
 from tests.fmu_driver import FmuDriver
 
 FORBIDDEN = re.compile(r"\bissues? [0-9]+|\.\./shared|docs/|/work/|\.md\b")

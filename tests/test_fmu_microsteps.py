@@ -10,8 +10,8 @@ import numpy as np
 
 from cosim.fmu import ControllerFmu
 from modelDescription.tables import Tables
-from reference.controller import ReferenceController
-from reference.kinematics import joint_angles_from_nodes, nodes_from_frames
+from modelDescription._reference.controller import ReferenceController
+from modelDescription.kinematics import joint_angles_from_nodes, nodes_from_frames
 from test_reference_vs_fmu import pose_frames
 
 H = 1e-6                   # s: an explicit FE code's time step

@@ -14,7 +14,7 @@ import pytest
 
 from fmu_driver import ERROR, OK, FmuDriver
 from modelDescription.tables import Tables
-from reference.controller import ReferenceController
+from modelDescription._reference.controller import ReferenceController
 from test_reference_vs_fmu import (TOLERANCE, Inputs, assert_agree, output_names, random_angles,
                                    random_deformations, random_forces, random_nodes, random_parameters, random_steps,
                                    run_fmu, run_reference, set_reals, set_reference_inputs, unpacked_fmu)  # noqa: F401

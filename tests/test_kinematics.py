@@ -1,4 +1,4 @@
-"""reference.kinematics: rotation vectors vs scipy, frames from nodes, joint angles, box forces (paper steps 1-5, Eq. A1/A2)."""
+"""modelDescription.kinematics: rotation vectors vs scipy, frames from nodes, joint angles, box forces (paper steps 1-5, Eq. A1/A2)."""
 from __future__ import annotations
 
 import numpy as np
@@ -6,7 +6,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from modelDescription.tables import Tables
-from reference.kinematics import (DegenerateNodesError, body_frames, box_resultant_forces, joint_angles_from_nodes,
+from modelDescription.kinematics import (DegenerateNodesError, body_frames, box_resultant_forces, joint_angles_from_nodes,
                                   nodes_from_frames, rotation_matrix, rotation_vector)
 
 # Directions of the anatomical body frames (docs/design.md): X anterior, Y superior, Z right.

@@ -14,7 +14,7 @@ import pytest
 from modelDescription.tables import default_tables
 from plant import CONTACTS, Occupant, PlantOptions, Pulse
 from plant.muscles import MuscleModel, f_length, f_passive, f_velocity, moment_arms
-from reference.kinematics import joint_angles_from_nodes
+from modelDescription.kinematics import joint_angles_from_nodes
 
 TABLES = default_tables()
 NAMES = TABLES.joint_names
@@ -245,7 +245,7 @@ def test_readouts_and_initial_posture():
 def test_static_1g_settles_and_stays_put():
     """1 G, no pulse, posture-level activations (the numpy reference controller in posture mode, 1 ms ZOH),
     2 s: no drift, no penetration."""
-    from reference.controller import ReferenceController
+    from modelDescription._reference.controller import ReferenceController
     occ = Occupant(Pulse.none(), PlantOptions(), t_start=0.0)
     try:
         ctl = ReferenceController({"mode": "posture"}, tables=TABLES)
@@ -415,7 +415,7 @@ def test_stable_under_saturating_activation(pattern):
 def test_reference_controller_total_mode_in_the_loop():
     """The numpy reference controller (total = posture + force control) in the loop at 5 G: stable, and the
     force control presses on the pedals."""
-    from reference.controller import ReferenceController
+    from modelDescription._reference.controller import ReferenceController
     occ = Occupant(Pulse.half_sine(5.0, 9.7), PlantOptions(), t_start=-0.2)
     try:
         ctl = ReferenceController({"mode": "total"}, tables=TABLES)
@@ -534,7 +534,7 @@ def test_readouts_agree_with_reference_definitions():
     = reference joint_angles_from_nodes(nodes()) to 1e-12 rad; nodes = nodes_from_frames(frames); frames and
     head CG = pybullet's link states to rounding; segment origins = pybullet's CoM minus the rotated inertial
     offset to rounding (pybullet's own link frame positions are single precision); box read-outs bit for bit."""
-    from reference.kinematics import box_resultant_forces, nodes_from_frames
+    from modelDescription.kinematics import box_resultant_forces, nodes_from_frames
     occ = Occupant(Pulse.half_sine(5.0, 9.7), PlantOptions(settle_time=0.05, release_time=0.02), t_start=-0.01)
     rng = np.random.default_rng(5)
     try:

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from modelDescription.tables import MUSCLES_CSV, SIGMOID_B, SIGMOID_S, Tables, load_tables
-from reference.controller import ReferenceController
-from reference.kinematics import box_resultant_forces, joint_angles_from_nodes, nodes_from_frames, rotation_matrix
+from modelDescription._reference.controller import ReferenceController
+from modelDescription.kinematics import box_resultant_forces, joint_angles_from_nodes, nodes_from_frames, rotation_matrix
 
 
 def write_muscle_table(path: Path, rows: list[dict[str, float]]) -> Path:

@@ -4,7 +4,7 @@ The FMU is driven with fmpy's low-level FMI 2.0 API, value references looked up 
 modelDescription.xml. Random input sequences with random variable step sizes, non-default gains
 (kI, kD != 0), all three modes, angles/direct and nodes/box input modes:
 * FMU vs reference: activations, u, v (and the angles and forces used) agree to 1e-12;
-* FMU in nodes mode vs FMU in angles mode fed with `reference.kinematics` angles, and box vs
+* FMU in nodes mode vs FMU in angles mode fed with `modelDescription.kinematics` angles, and box vs
   direct force mode fed with `box_resultant_forces`: the same activations to 1e-9 over a run.
 """
 from __future__ import annotations
@@ -19,8 +19,8 @@ import numpy as np
 import pytest
 
 from modelDescription.tables import MUSCLES_CSV, Tables, load_tables
-from reference.controller import ReferenceController
-from reference.kinematics import body_frames, box_resultant_forces, joint_angles_from_nodes, nodes_from_frames, rotation_matrix
+from modelDescription._reference.controller import ReferenceController
+from modelDescription.kinematics import body_frames, box_resultant_forces, joint_angles_from_nodes, nodes_from_frames, rotation_matrix
 
 import fmpy
 from fmu_driver import FmuDriver

@@ -17,7 +17,7 @@ from cosim.validate import (ENERGY_RISE_LIMIT, SURFACE_LIMIT_N, energy_rise, lit
                             qualitative_checks)
 from plant import Occupant, PlantOptions, Pulse
 from plant.contacts import Grips, SoftContacts, Surface, tissue_compression, tissue_energy, tissue_force
-from plant.body import SOLE_Y
+from modelDescription.body import SOLE_Y
 from plant.environment import BACK_TISSUE_STIFFNESS, GRIP_LIMITS, PAN_LOAD_FRACTION, SEAT_TISSUE_STIFFNESS
 
 H = 0.001

@@ -13,7 +13,7 @@ import pytest
 from modelDescription.tables import default_tables
 from plant import Occupant, PlantOptions, Pulse
 from plant.skeleton import PIVOT_TORQUE_SHARE, pivot_compliance_shares, read_spine_muscles, read_spine_pivots
-from reference.kinematics import joint_angles_from_nodes
+from modelDescription.kinematics import joint_angles_from_nodes
 
 TABLES = default_tables()
 NAMES = TABLES.joint_names
@@ -54,7 +54,7 @@ def test_neck_and_trunk_are_two_pivots_each_and_the_controlled_rotations_stay_th
 
 def test_controlled_angles_of_a_bent_spine_follow_the_fmu_definition_from_the_nodes(braced):
     """Bend every neck and trunk pivot in 3-D (and the arms): the plant's own angles of the 36 rotations (the
-    composite of the pivots, as the muscles see them) equal the node-based definition of reference.kinematics."""
+    composite of the pivots, as the muscles see them) equal the node-based definition of modelDescription.kinematics."""
     occ = braced
     rng = np.random.default_rng(3)
     q0, _, _ = occ._dof_state()

@@ -41,7 +41,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from modelDescription.tables import (AXES, BOX_COMPONENTS, NODES_PER_BODY, SIGMOID_B, SIGMOID_S, Tables,
                                      default_tables, load_tables)
-from reference.kinematics import JointAngleMap, box_resultant_forces
+from modelDescription.kinematics import JointAngleMap, box_resultant_forces
 
 __all__ = ["ReferenceController", "MODES", "INPUT_MODES", "FORCE_MODES"]
 
