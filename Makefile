@@ -44,7 +44,7 @@ bench-smoke: fmu
 # The full twin experiment (README, Gain tuning): recover the paper's gains from a run's curves.
 TWIN_EVALUATIONS ?= 1000
 twin: fmu
-	$(VPY) -m bench.twin --evaluations $(TWIN_EVALUATIONS)
+	$(VPY) -m cosim.studies.bench.twin --evaluations $(TWIN_EVALUATIONS)
 
 test: fmu importer-drivers
 	$(VPY) -m pytest -n $(JOBS) tests

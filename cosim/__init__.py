@@ -4,13 +4,13 @@
     result = run(load_scenario())          # the 5.0 G braced run
     result.timeseries, result.summary
 """
-from .scenario import Scenario, ScenarioError, load_scenario, paper_scenario, scenario_from_dict
+from cosim.core.scenario import Scenario, ScenarioError, load_scenario, paper_scenario, scenario_from_dict
 
 __all__ = ["Result", "Scenario", "ScenarioError", "load_scenario", "paper_scenario", "run", "scenario_from_dict"]
 
 
-def __getattr__(name: str):  # noqa: ANN202 - the master (numpy, pandas) is imported when first used
+def __getattr__(name: str):  # noqa: ANN202 - the lockstep master (numpy, pandas) is imported when first used
     if name in ("Result", "run"):
-        from . import master
-        return getattr(master, name)
+        from cosim.core import lockstep
+        return getattr(lockstep, name)
     raise AttributeError(f"module 'cosim' has no attribute {name!r}")

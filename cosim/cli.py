@@ -1,5 +1,5 @@
-"""Command line of the co-simulation master: a thin layer over the Python API (cosim.run, cosim.validate,
-cosim.rating, cosim.replay), like fmpy's."""
+"""Command line of the co-simulation master: a thin layer over the Python API (cosim.run, cosim.studies.validate,
+cosim.rating.curves, cosim.core.replay), like fmpy's."""
 from __future__ import annotations
 
 import argparse
@@ -10,9 +10,9 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
-from .physiology import SCENARIO_SETS
-from .scenario import DEFAULT_FMU, ScenarioError, load_scenario
-from .signals import Interrupted
+from cosim.core.scenario import DEFAULT_FMU, ScenarioError, load_scenario
+from cosim.shared.signals import Interrupted
+from cosim.studies.physiology import SCENARIO_SETS
 
 EXAMPLES = """\
 examples (from the repository; from another folder give the full path of .venv/bin/python and of the files):
@@ -56,8 +56,8 @@ def _parameter(text: str) -> tuple[str, Any]:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from .master import RunInterrupted, run
-    from .sled_pulse import pulse_title
+    from cosim.core.lockstep import RunInterrupted, run
+    from cosim.core.pulse import pulse_title
     scenario = load_scenario(args.scenario)
     if args.output:
         scenario = scenario.replace(output_folder=Path(args.output).resolve())
@@ -88,7 +88,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
-    from .validate import default_output_root, validate
+    from cosim.studies.validate import default_output_root, validate
     out = Path(args.output).resolve() if args.output else default_output_root(args.set)
     print(f"running the paper's six scenarios ({args.set} set); results in {out}", file=sys.stderr)
     extra = {"animate": True} if args.animate else {}
@@ -110,7 +110,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 
 def cmd_rate(args: argparse.Namespace) -> int:
-    from .rating import rate_files
+    from cosim.rating.curves import rate_files
     rating = rate_files(Path(args.sim), Path(args.test), args.column, args.time_column, args.test_column,
                         window=tuple(args.window) if args.window else None, test_scale=args.test_scale,
                         unit_check=not args.no_unit_check, progress=not args.quiet)
@@ -125,7 +125,7 @@ def cmd_rate(args: argparse.Namespace) -> int:
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
-    from .replay import replay_file
+    from cosim.core.replay import replay_file
     files, used = replay_file(Path(args.kinematics), Path(args.output), Path(args.fmu) if args.fmu else DEFAULT_FMU,
                               dict(args.param))
     if used:
@@ -135,9 +135,9 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
 
 def cmd_inputs(args: argparse.Namespace) -> int:
-    from .readers import read_table
-    from .replay import export_inputs
-    from .outputs import write_atomic
+    from cosim.core.outputs import write_atomic
+    from cosim.core.replay import export_inputs
+    from cosim.shared.files import read_table
     table = export_inputs(read_table(Path(args.run)), args.input_mode, args.force_mode, start=args.start,
                           end=args.end, every=args.every)
     out = Path(args.output)
@@ -148,7 +148,7 @@ def cmd_inputs(args: argparse.Namespace) -> int:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from .sweep import load_sweep, run_sweep
+    from cosim.studies.sweep import load_sweep, run_sweep
     config = _with_output(load_sweep(args.config), args)
     table = run_sweep(config, scheduler=args.scheduler, n_workers=args.workers, quiet=args.quiet)
     failed = int((~table["complete"].fillna(False).astype(bool)).sum())
@@ -158,7 +158,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def cmd_tune(args: argparse.Namespace) -> int:
-    from .tune import load_tuning, tune
+    from cosim.studies.tune import load_tuning, tune
     config = _with_output(load_tuning(args.config), args)
     if args.evaluations:
         config = dataclasses.replace(config, evaluations=args.evaluations)
@@ -182,9 +182,9 @@ def _add_cluster_options(p: argparse.ArgumentParser) -> None:
 
 def cmd_bench(args: argparse.Namespace) -> int:
     if args.throughput:
-        from bench.throughput import main as throughput_main
+        from cosim.studies.bench.throughput import main as throughput_main
         return throughput_main(["--smoke"] if args.smoke else [])
-    from bench.run import main as bench_main
+    from cosim.studies.bench.run import main as bench_main
     return bench_main(smoke=args.smoke, output=Path(args.output) if args.output else None)
 
 

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from cosim import paper_scenario, run
-from cosim.animation import ANIMATION_FILE, KEY_FRAMES_FILE, FrameSchedule, read_animation
-from cosim.scenario import ScenarioError, scenario_from_dict
+from cosim.core.scenario import ScenarioError, scenario_from_dict
+from cosim.views.animation import ANIMATION_FILE, KEY_FRAMES_FILE, FrameSchedule, read_animation
 
 VIEW_WIDTH, VIEW_HEIGHT = 480, 352        # one view; a frame holds the side and three-quarter views
 

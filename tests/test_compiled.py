@@ -189,7 +189,7 @@ def test_compiled_loop_keeps_the_rows_and_names_the_call_when_the_fmu_fails(fmu_
     with the Python loop's message and keeps its 121 rows, the last without activations."""
     import ctypes
 
-    from cosim.fmu import ControllerFmu
+    from cosim.core.fmu import ControllerFmu
     real = ControllerFmu.step_functions
     keep = []
 

@@ -3,7 +3,7 @@
 Every test checks the output folder afterwards: it holds exactly one run's set (every file of the same
 run, no file truncated) or the previous set untouched, and nothing stale is left beside it (no lock, no
 temporary or trash folder, no unpacked FMU). Phases are reached deterministically with the test-only
-COSIM_TEST_PAUSE_AT variable (cosim/signals.py).
+COSIM_TEST_PAUSE_AT variable (cosim/shared/signals.py).
 
 COSIM_FAULT_REPEATS=N repeats the signal and concurrency tests N times (default 1; run it with 50 once,
 outside CI: `COSIM_FAULT_REPEATS=50 .venv/bin/python -m pytest -n 2 tests/test_cosim_faults.py`).
@@ -260,7 +260,7 @@ def test_a_run_killed_outright_is_cleaned_up_by_the_next(fmu_path: Path, tmp_pat
 
 
 def test_a_crash_between_the_two_renames_is_repaired(tmp_path: Path) -> None:
-    from cosim.outputs import ResultFolder
+    from cosim.core.outputs import ResultFolder
     folder = tmp_path / "out"
     token = "999999-deadbeef"
     new, trash = tmp_path / f".out.tmp-{token}", tmp_path / f".out.trash-{token}"
@@ -331,7 +331,7 @@ def test_output_folder_problems_are_found_before_the_plant_is_built(problem: str
 
 def test_the_python_api_raises_output_errors_before_running(fmu_path: Path, tmp_path: Path) -> None:
     from cosim import paper_scenario, run
-    from cosim.outputs import OutputError
+    from cosim.core.outputs import OutputError
     (tmp_path / "file").write_text("x")
     with pytest.raises(OutputError, match="is a file"):
         run(paper_scenario("cadaver", "5g", fmu_path=fmu_path, output_folder=tmp_path / "file" / "out"))

@@ -11,7 +11,7 @@ import pandas as pd
 import pytest
 from objective_rating_metrics.rating import ISO18571
 
-from cosim.rating import SAMPLE_RATE_HZ, grade, rate_curves, rate_files
+from cosim.rating.curves import SAMPLE_RATE_HZ, grade, rate_curves, rate_files
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from cosim.scenario import ScenarioError, load_scenario, paper_scenario, scenario_from_dict
+from cosim.core.scenario import ScenarioError, load_scenario, paper_scenario, scenario_from_dict
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -13,8 +13,8 @@ from pathlib import Path
 import pytest
 
 from cosim import paper_scenario, run
-from cosim.fmu import ControllerFmu, FmuError
-from cosim.scenario import ScenarioError, scenario_from_dict
+from cosim.core.fmu import ControllerFmu, FmuError
+from cosim.core.scenario import ScenarioError, scenario_from_dict
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -44,13 +44,13 @@ def description(fmu_path: Path):  # noqa: ANN201 - fmpy ModelDescription
     ("activation.neck_flexor_1", 0.5, "no parameter"),
 ])
 def test_wrong_parameter_values_are_rejected_not_coerced(description, name: str, value, message: str) -> None:
-    from cosim.parameters import ParameterError, check_parameters
+    from cosim.core.parameters import ParameterError, check_parameters
     with pytest.raises(ParameterError, match=message):
         check_parameters(description, {name: value})
 
 
 def test_unknown_parameter_names_get_the_closest_known_name(description) -> None:
-    from cosim.parameters import ParameterError, check_parameters
+    from cosim.core.parameters import ParameterError, check_parameters
     with pytest.raises(ParameterError, match="did you mean 'sigmoid.S'"):
         check_parameters(description, {"sigmoid.s": 9.0})
     with pytest.raises(ParameterError, match="did you mean 'posture.kp.neck.rotation'"):
@@ -58,7 +58,7 @@ def test_unknown_parameter_names_get_the_closest_known_name(description) -> None
 
 
 def test_right_values_pass_as_the_fmi_type(description) -> None:
-    from cosim.parameters import check_parameters
+    from cosim.core.parameters import check_parameters
     checked = check_parameters(description, {"sigmoid.S": 8, "posture.target_from_initial": False,
                                              "joint.neck.rotation.sign": -1, "mode": "posture",
                                              "input_mode": 2, "muscle_table": ""})
@@ -68,7 +68,7 @@ def test_right_values_pass_as_the_fmi_type(description) -> None:
 
 
 def test_a_scenario_is_checked_against_its_fmu_before_anything_runs(fmu_path: Path, tmp_path: Path) -> None:
-    from cosim.parameters import check_scenario
+    from cosim.core.parameters import check_scenario
     scenario = scenario_from_dict({"fmu": {"path": str(fmu_path), "parameters": {"posture.target_from_initial":
                                                                                  "false"}}}, tmp_path)
     with pytest.raises(ScenarioError, match=r"'fmu.parameters.posture.target_from_initial' = 'false'"):
@@ -266,7 +266,7 @@ def _variable(name: str, vtype: str, description: str = "", minimum: str | None 
 
 @pytest.mark.parametrize("vtype", ["Integer", "Int32", "Int64"])
 def test_a_mode_is_set_by_name_also_when_declared_as_an_integer(vtype: str) -> None:
-    from cosim.parameters import ParameterError, check_value
+    from cosim.core.parameters import ParameterError, check_value
     documented = _variable("mode", vtype, "control mode: 1 = none, 2 = posture, 3 = total", "1", "3")
     undocumented = _variable("mode", vtype, "control mode")   # the project's values then
     for variable in (documented, undocumented):
@@ -286,13 +286,13 @@ def test_a_mode_is_set_by_name_also_when_declared_as_an_integer(vtype: str) -> N
     ("Int16", "3", "expected an integer"),
 ])
 def test_fmi3_types_are_checked_by_their_own_ranges(vtype: str, value, message: str) -> None:
-    from cosim.parameters import ParameterError, check_value
+    from cosim.core.parameters import ParameterError, check_value
     with pytest.raises(ParameterError, match=message):
         check_value(_variable("p", vtype), value)
 
 
 def test_the_fmi3_fmu_is_checked_from_its_own_model_description() -> None:
-    from cosim.parameters import ParameterError, check_parameters, read_description
+    from cosim.core.parameters import ParameterError, check_parameters, read_description
     fmu3 = REPO / "build" / "MuscleController3.fmu"
     if not fmu3.is_file():
         pytest.skip("no FMI 3.0 FMU built")

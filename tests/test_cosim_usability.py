@@ -12,9 +12,9 @@ import pandas as pd
 import pytest
 
 from cosim import paper_scenario, run
-from cosim.rating import rate_files
-from cosim.replay import replay_file
-from cosim.scenario import EXAMPLES, ScenarioError, load_scenario
+from cosim.core.replay import replay_file
+from cosim.core.scenario import EXAMPLES, ScenarioError, load_scenario
+from cosim.rating.curves import rate_files
 from modelDescription.tables import Tables
 from modelDescription.version import MODEL_VERSION
 
@@ -131,7 +131,7 @@ def test_rate_command_errors_are_clean_and_progress_goes_to_stderr(tmp_path: Pat
 
 def test_plots_take_plain_data_and_know_nothing_of_the_master() -> None:
     import ast
-    tree = ast.parse((REPO / "cosim" / "plots.py").read_text())
+    tree = ast.parse((REPO / "cosim" / "views" / "plots.py").read_text())
     imported = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)} | \
         {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
     assert not {m for m in imported if m and ("master" in m or m.startswith(("cosim", ".")))}, imported

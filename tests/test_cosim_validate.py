@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from cosim.validate import validate
+from cosim.studies.validate import validate
 
 
 # Findings the plant does not reproduce yet (docs/plant.md, "Doubtful / missing"): reported by validate with
@@ -45,7 +45,7 @@ def test_physiological_set_reports_the_checks_without_enforcing_them(fmu_path: P
     import json
 
     from cosim.cli import build_parser
-    from cosim.physiology import LOOP_DELAY_S, physiological_fmu_parameters
+    from cosim.studies.physiology import LOOP_DELAY_S, physiological_fmu_parameters
 
     assert build_parser().parse_args(["validate", "--set", "physiological"]).set == "physiological"
     table, checks, results = validate(tmp_path, workers=2, fmu_path=fmu_path, scenario_set="physiological",
@@ -62,7 +62,7 @@ def test_physiological_set_reports_the_checks_without_enforcing_them(fmu_path: P
 
 
 def test_run_matrix_merges_plant_and_fmu_overrides_into_each_scenarios_own(monkeypatch, tmp_path: Path) -> None:
-    import cosim.validate as validate_module
+    import cosim.studies.validate as validate_module
     monkeypatch.setattr(validate_module, "run", lambda scenario: scenario)   # the scenarios, not their runs
     scenarios = validate_module.run_matrix(tmp_path, 1, plant_overrides={"belt_slack": 0.01},
                                            fmu_overrides={"posture.kp.neck.flexion_extension": 4.0})

@@ -12,10 +12,10 @@ import pandas as pd
 import pytest
 
 from cosim import load_scenario, paper_scenario, run
-from cosim.scenario import CONDITION_MODES, DEFAULT_SCENARIO, EXAMPLES, PAPER_PULSES, ScenarioError
-from cosim.sled_pulse import pulse_title
-from modelDescription.tables import Tables
+from cosim.core.pulse import pulse_title
+from cosim.core.scenario import CONDITION_MODES, DEFAULT_SCENARIO, EXAMPLES, PAPER_PULSES, ScenarioError
 from modelDescription.kinematics import joint_angles_from_nodes
+from modelDescription.tables import Tables
 
 REPO = Path(__file__).resolve().parents[1]
 FMPY_CLI = [str(Path(sys.executable).parent / "fmpy")]
@@ -63,13 +63,13 @@ def test_a_csv_pulse_is_summarised_and_titled_by_its_own_values(fmu_path: Path, 
     assert pulse["kind"] == "csv" and pulse["peak_g"] == pytest.approx(3.0, abs=1e-9)
     assert pulse["delta_v_kmh"] == pytest.approx(3.0 * 9.80665 * 2 * 0.1 / np.pi * 3.6, rel=2e-3)
     assert "3 G p.csv" in pulse_title(pulse) and "5 G" not in pulse_title(pulse)
-    from cosim.master import figures
+    from cosim.core.lockstep import figures
     head, forces = figures([result], pulse_title(pulse))
     assert "3 G" in head.axes[0].get_title() and "3 G" in forces.get_suptitle()
 
 
 def test_the_csv_pulse_example_is_the_papers_5g_pulse() -> None:
-    from cosim.sled_pulse import describe_pulse, make_pulse
+    from cosim.core.pulse import describe_pulse, make_pulse
     s = load_scenario(EXAMPLES / "csv_pulse.toml")
     pulse = describe_pulse(make_pulse(s), s.pulse_csv)
     assert pulse["peak_g"] == pytest.approx(5.0, abs=1e-3) and pulse["delta_v_kmh"] == pytest.approx(9.7, rel=1e-3)

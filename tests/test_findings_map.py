@@ -1,4 +1,4 @@
-"""bench.findings_map: the map of validate's checks over two plant assumptions (formatting and axes; the
+"""cosim.studies.bench.findings_map: the map of validate's checks over two plant assumptions (formatting and axes; the
 validation runs themselves are covered by test_cosim_validate)."""
 from __future__ import annotations
 
@@ -6,10 +6,10 @@ import argparse
 
 import pytest
 
-from bench.findings_map import legend, map_table, markers, nominal_value
-from bench.sensitivity import parse_setting as _setting
-from bench.sensitivity import parse_values as _axis
-from bench.sensitivity import check_settings, split_settings
+from cosim.studies.bench.findings_map import legend, map_table, markers, nominal_value
+from cosim.studies.bench.sensitivity import parse_setting as _setting
+from cosim.studies.bench.sensitivity import parse_values as _axis
+from cosim.studies.bench.sensitivity import check_settings, split_settings
 
 CHECKS = ["2.5g: cadaver > relaxed", "2.5g: braced > relaxed", "5g: braced > relaxed", "relaxed_2.5g: found"]
 
@@ -38,7 +38,7 @@ def test_each_cell_counts_the_passing_checks_and_names_the_failing_ones():
 
 
 def test_a_cell_that_was_not_run_says_why_and_gets_no_letter():
-    from bench.findings_map import Cell
+    from cosim.studies.bench.findings_map import Cell
     cells = {**_cells(), (65.0, 0.025): Cell([], [], None, "PlantOptions.foot_plate_angle_deg = 65 puts the soles "
                                                            "on the plates with the ankle past its stop")}
     text = map_table(("foot_plate_angle_deg", (45.0, 65.0)), ("belt_slack", (0.0, 0.025)), cells)
@@ -100,7 +100,7 @@ def test_a_posture_key_sets_one_rotation_or_both_sides_and_merges_with_the_other
 
 
 def test_sensitivity_rows_of_a_posture_key_run_with_that_posture(monkeypatch):
-    from bench import sensitivity
+    from cosim.studies.bench import sensitivity
     seen = []
 
     def fake_evaluate(options, workers, fmu=None, fmu_parameters=None):
@@ -130,7 +130,7 @@ def test_the_nominal_slack_is_the_retractors_own():
 
 
 def test_generated_text_replaces_only_what_lies_between_its_markers(tmp_path):
-    from bench.sensitivity import write_generated
+    from cosim.studies.bench.sensitivity import write_generated
     doc = tmp_path / "plant.md"
     doc.write_text("intro\n<!-- m:begin -->\nold\n<!-- m:end -->\noutro\n", encoding="utf-8")
     assert write_generated(doc, "<!-- m:begin -->", "<!-- m:end -->", "new map")
@@ -140,7 +140,7 @@ def test_generated_text_replaces_only_what_lies_between_its_markers(tmp_path):
 
 
 def test_sensitivity_rows_around_a_moved_base_leave_out_the_held_keys(monkeypatch, fmu_path):
-    import bench.sensitivity as sensitivity
+    import cosim.studies.bench.sensitivity as sensitivity
     seen = []
 
     def fake_evaluate(options, workers, fmu=None, fmu_parameters=None):

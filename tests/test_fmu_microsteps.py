@@ -8,10 +8,10 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.fmu import ControllerFmu
-from modelDescription.tables import Tables
+from cosim.core.fmu import ControllerFmu
 from modelDescription._reference.controller import ReferenceController
 from modelDescription.kinematics import joint_angles_from_nodes, nodes_from_frames
+from modelDescription.tables import Tables
 from test_reference_vs_fmu import pose_frames
 
 H = 1e-6                   # s: an explicit FE code's time step

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from objective_rating_metrics.rating import ISO18571
 
-from cosim import iso18571
+from cosim.rating import iso18571
 
 RNG = np.random.default_rng(18571)
 

@@ -13,8 +13,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from cosim.rating import MIN_SAMPLES, SAMPLE_RATE_HZ, rate_curves, resample
-from cosim.scenario import _SCHEMA, ScenarioError, scenario_from_dict
+from cosim.core.scenario import _SCHEMA, ScenarioError, scenario_from_dict
+from cosim.rating.curves import MIN_SAMPLES, SAMPLE_RATE_HZ, rate_curves, resample
 from plant.pulse import Pulse
 
 SETTINGS = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
@@ -198,7 +198,7 @@ def test_a_curve_rated_against_itself_is_excellent(curve: tuple) -> None:
     chord = np.linspace(grid[0], grid[-1], len(grid))
     if np.max(np.abs(grid - chord)) <= 1e-6 * np.ptp(grid):
         # a straight line correlates perfectly with itself at every shift, so the standard's search for the
-        # best shift (the objective-rating-metrics package's, which cosim.iso18571 follows) may settle on a
+        # best shift (the objective-rating-metrics package's, which cosim.rating.iso18571 follows) may settle on a
         # non-zero one by rounding: the phase then drops, and the rating stays excellent
         return
     assert r.overall == pytest.approx(1.0, abs=1e-9)

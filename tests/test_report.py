@@ -13,8 +13,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from cosim.report import read_test_data
-from cosim.validate import validate
+from cosim.studies.validate import validate
+from cosim.views.report import read_test_data
 
 CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
                   "--disable-background-networking", "--disable-component-update", "--disable-sync",
@@ -52,7 +52,7 @@ def test_report_is_self_contained_with_every_section(report_folder: Path) -> Non
                     "Test data: ISO/TS 18571"):
         assert heading in text, heading
     # two head-path figures, two force figures, one key-frame strip per run, three test channels
-    from cosim.validate import RUN_CONDITIONS
+    from cosim.studies.validate import RUN_CONDITIONS
     assert len(re.findall(r'alt="key frames ', text)) == 2 * len(RUN_CONDITIONS)
     assert len(re.findall(r'alt="head paths ', text)) == 2 and len(re.findall(r'alt="forces ', text)) == 2
     for channel in ("head.forward_excursion", "head.downward_excursion", "force.foot_r"):

@@ -12,12 +12,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from cosim.master import PEAK_EDGE, PEAK_WINDOW, windowed_peak
-from cosim.validate import (ENERGY_RISE_LIMIT, SURFACE_LIMIT_N, energy_rise, literature_comparisons, physics_checks,
+from cosim.core.lockstep import PEAK_EDGE, PEAK_WINDOW, windowed_peak
+from cosim.studies.validate import (ENERGY_RISE_LIMIT, SURFACE_LIMIT_N, energy_rise, literature_comparisons, physics_checks,
                             qualitative_checks)
+from modelDescription.body import SOLE_Y
 from plant import Occupant, PlantOptions, Pulse
 from plant.contacts import Grips, SoftContacts, Surface, tissue_compression, tissue_energy, tissue_force
-from modelDescription.body import SOLE_Y
 from plant.environment import BACK_TISSUE_STIFFNESS, GRIP_LIMITS, PAN_LOAD_FRACTION, SEAT_TISSUE_STIFFNESS
 
 H = 0.001
@@ -200,8 +200,8 @@ def test_contact_peaks_converge_when_the_substep_is_halved():
 
 def test_every_validation_run_converges_in_the_substep(fmu_path):
     """All eight validate runs, FMU in the loop: no surface's peak force changes by 10 % or more at half the
-    substep (bench.convergence). With the heel pad's earlier damping (300 N s/m) the braced-EMG feet did (14 %)."""
-    from bench.convergence import TOLERANCE, convergence_table
+    substep (cosim.studies.bench.convergence). With the heel pad's earlier damping (300 N s/m) the braced-EMG feet did (14 %)."""
+    from cosim.studies.bench.convergence import TOLERANCE, convergence_table
     table = convergence_table(workers=2, fmu_path=fmu_path)
     assert len(table) == 8 * 6
     worst = table["relative difference"].idxmax()
@@ -245,8 +245,8 @@ def _heel_lift(ts: pd.DataFrame, foot: str) -> np.ndarray:
 @pytest.fixture(scope="module")
 def braced_bracing(fmu_path):
     """The braced 5 G run's 0.2 s of bracing before the pulse (FMU in the loop, nodes recorded)."""
-    from cosim.master import run
-    from cosim.scenario import paper_scenario
+    from cosim.core.lockstep import run
+    from cosim.core.scenario import paper_scenario
     return run(paper_scenario("braced", "5g", write_outputs=False, fmu_path=fmu_path, t_end=0.0, record_nodes=True))
 
 
@@ -467,8 +467,8 @@ def test_a_margin_that_needs_a_missing_peak_is_not_a_number():
 # ------------------------------------------------------------------------------------------ the EMG condition
 def test_emg_condition_runs_open_loop_without_a_controller(tmp_path):
     """The paper's fourth condition: constant activations from the CSV drive the plant; no FMU is loaded."""
-    from cosim.master import run
-    from cosim.scenario import DEFAULT_EMG_CSV, paper_scenario
+    from cosim.core.lockstep import run
+    from cosim.core.scenario import DEFAULT_EMG_CSV, paper_scenario
     s = paper_scenario("braced_emg", "2.5g", write_outputs=False, fmu_path=tmp_path / "no_such.fmu", t_end=0.05)
     r = run(s)
     assert r.complete and r.summary["mode"] == "open loop"
@@ -482,8 +482,8 @@ def test_emg_condition_runs_open_loop_without_a_controller(tmp_path):
 def test_emg_levels_push_less_than_total_control(fmu_path):
     """The default EMG-based levels keep both reaction forces at t = 0 below total control's, as the paper
     reports of its EMG-based runs (Figure 6), the rule that sets the pushing muscles' level (docs/plant.md)."""
-    from cosim.master import run
-    from cosim.scenario import paper_scenario
+    from cosim.core.lockstep import run
+    from cosim.core.scenario import paper_scenario
     forces = {c: run(paper_scenario(c, "5g", write_outputs=False, fmu_path=fmu_path, t_end=0.0))
               .summary["force_at_t0_N"] for c in ("braced", "braced_emg")}
     for contact in ("hand_r", "hand_l", "foot_r", "foot_l"):
@@ -491,8 +491,8 @@ def test_emg_levels_push_less_than_total_control(fmu_path):
 
 
 def test_emg_file_errors_name_the_problem(tmp_path):
-    from cosim.fmu import FmuError
-    from cosim.master import load_constant_activations
+    from cosim.core.fmu import FmuError
+    from cosim.core.lockstep import load_constant_activations
     bad = tmp_path / "emg.csv"
     bad.write_text("muscle,activation\nA,0.2\nA,0.3\n")
     with pytest.raises(FmuError, match="listed twice"):
@@ -514,8 +514,8 @@ def test_a_cadaver_with_its_elbows_flexed_90_deg_keeps_its_energy(fmu_path):
     motion). Today its energy jumps from about 250 to 1550 J at the run's end: this test turns to a pass (and,
     being strict, then fails until the xfail mark is removed) once the torques are mapped by the rotation
     vector's Jacobian."""
-    from cosim.master import run
-    from cosim.scenario import paper_scenario
+    from cosim.core.lockstep import run
+    from cosim.core.scenario import paper_scenario
     s = paper_scenario("cadaver", "5g", write_outputs=False, fmu_path=fmu_path)
     elbows = {f"elbow_{side}.extension_flexion": -90.0 for side in "rl"}
     r = run(s.replace(plant_options={**s.plant_options, "initial_posture": elbows}))

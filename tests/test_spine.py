@@ -10,10 +10,10 @@ import numpy as np
 import pybullet as pb
 import pytest
 
+from modelDescription.kinematics import joint_angles_from_nodes
 from modelDescription.tables import default_tables
 from plant import Occupant, PlantOptions, Pulse
 from plant.skeleton import PIVOT_TORQUE_SHARE, pivot_compliance_shares, read_spine_muscles, read_spine_pivots
-from modelDescription.kinematics import joint_angles_from_nodes
 
 TABLES = default_tables()
 NAMES = TABLES.joint_names
@@ -218,7 +218,7 @@ def test_a_pivot_stops_at_its_pmhs_range_under_a_large_moment():
 
 
 def test_the_spine_assumptions_are_options_for_the_sensitivity_study():
-    """The thoracic pivot's assumed range and the neck link's mass are plant options (bench.sensitivity varies
+    """The thoracic pivot's assumed range and the neck link's mass are plant options (cosim.studies.bench.sensitivity varies
     them by +-50 %): the range scales, the neck link's mass comes out of the head's (total mass unchanged)."""
     base, varied = occupant(), occupant(thoracic_range_scale=1.5, neck_link_mass=1.5)
     try:

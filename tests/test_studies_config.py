@@ -7,9 +7,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from cosim.studies import ConfigError
-from cosim.sweep import load_sweep
-from cosim.tune import load_tuning
+from cosim.studies.configs import ConfigError
+from cosim.studies.sweep import load_sweep
+from cosim.studies.tune import load_tuning
 
 SCENARIO = """name = "short"
 [time]
@@ -89,20 +89,20 @@ def test_a_csv_column_without_units_needs_them_stated(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize("channel, header, factor", [
-    ("region.t1.forward_excursion", "t1 [cm]", 1e-2),           # a plant column (cosim.units)
+    ("region.t1.forward_excursion", "t1 [cm]", 1e-2),           # a plant column (cosim.core.units)
     ("angle.neck.flexion_extension", "neck [deg]", np.pi / 180),  # the plant's angles, in rad
     ("force.foot_r", "pedal [kN]", 1e3),                        # an FMU input: its model description's unit
     ("posture.u.neck.rotation", "u [1]", 1.0),                  # an FMU output, dimensionless
 ])
 def test_a_channel_has_the_unit_its_time_series_column_is_stored_with(tmp_path: Path, channel: str, header: str,
                                                                      factor: float) -> None:
-    from cosim.units import column_unit
+    from cosim.core.units import column_unit
     path = _tune_toml(tmp_path, curve=f'test = "test.csv"\nchannel = "{channel}"\ncolumn = "{header.split()[0]}"')
     _test_csv(tmp_path, header=header)
     curve = load_tuning(path).scenarios[0].curves[0]
     np.testing.assert_allclose(curve.values, np.sin(curve.time) * factor)
-    from cosim.parameters import read_description
-    from cosim.scenario import DEFAULT_FMU
+    from cosim.core.parameters import read_description
+    from cosim.core.scenario import DEFAULT_FMU
     variables = {v.name: v for v in read_description(DEFAULT_FMU).modelVariables}
     assert column_unit(channel, variables) in ("m", "rad", "N", "1")
 

@@ -12,11 +12,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from bench import twin
-from cosim import tune as tune_module
-from cosim.parallel import Workers
-from cosim.sweep import load_sweep, run_sweep
-from cosim.tune import load_tuning, tune
+from cosim.studies import tune as tune_module
+from cosim.studies.bench import twin
+from cosim.studies.parallel import Workers
+from cosim.studies.sweep import load_sweep, run_sweep
+from cosim.studies.tune import load_tuning, tune
 
 REPO = Path(__file__).resolve().parents[1]
 SHORT = """name = "short"
@@ -35,7 +35,8 @@ def workers(fmu_path: Path):
 def _warm_state() -> tuple[bool, int]:
     import sys
 
-    from cosim import iso18571, parallel
+    from cosim.rating import iso18571
+    from cosim.studies import parallel
     return "plant" in sys.modules and bool(parallel._WARM), len(iso18571._dtw_path.signatures)
 
 
@@ -92,7 +93,7 @@ def test_twin_experiment_small(workers: Workers, tmp_path: Path) -> None:
     found_distance = np.abs(np.log(table["found"] / table["known"])).mean()
     assert found_distance < 0.7 * start_distance, table
     best = (tmp_path / "study" / f"best_{outcome.config.scenarios[0].name}.toml").read_text()
-    from cosim.scenario import load_scenario
+    from cosim.core.scenario import load_scenario
     scenario = load_scenario(tmp_path / "study" / f"best_{outcome.config.scenarios[0].name}.toml")
     assert scenario.fmu_parameters["force.ki.foot_l"] == pytest.approx(outcome.best["force.ki.contacts"])
     assert "posture.kp.neck.rotation" in best
@@ -174,7 +175,7 @@ def test_a_run_that_cannot_start_stops_the_study_instead_of_scoring_it(workers: 
                                                                         tmp_path: Path) -> None:
     import shutil
 
-    from cosim.tune import StudyStopped
+    from cosim.studies.tune import StudyStopped
     twin.write_test_curves(tmp_path, t_end=-0.15)
     twin.write_config(tmp_path, evaluations=6, parameters=["force.kp.contacts", "force.ki.contacts"], popsize=6)
     copy = tmp_path / "copy.fmu"

@@ -20,10 +20,10 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from .studies import ConfigError, bounds, number, unknown_keys
-from .units import column_unit, conversion_factor
+from cosim.core.units import column_unit, conversion_factor
+from cosim.studies.configs import ConfigError, bounds, number, unknown_keys
 
-# The time-series columns a curve or penalty can name (their units come from cosim.units).
+# The time-series columns a curve or penalty can name (their units come from cosim.core.units).
 _HEAD = ("x", "y", "z", "forward_excursion", "downward_excursion", "rotation", "rotation_deg")
 _REGION = ("x", "y", "z", "forward_excursion", "downward_excursion")
 _PLANT_PREFIXES = ("belt.", "seat.", "surface.", "grip.")   # named by the plant (belt.lap, seat.pan_normal, ...)
@@ -52,7 +52,7 @@ def _is_channel(channel: str) -> bool:
 
 
 def channel_unit(channel: str, fmu_variables: Mapping[str, Any]) -> str:
-    """The unit of a column of the master's time series (`cosim.units`, the FMU's own units for its variables);
+    """The unit of a column of the master's time series (`cosim.core.units`, the FMU's own units for its variables);
     ConfigError for a name that is no column."""
     if not _is_channel(channel):
         raise ConfigError(f"'{channel}' is not a channel of the time series ({CHANNELS_HELP})")
@@ -209,8 +209,8 @@ def evaluate_run(scenario: Any, curves: list[Curve], penalties: list[Penalty]) -
     A run that fails (FMU error status, plant divergence) is a scored failure; an error before the run could
     start (the FMU missing or unreadable) is marked `fatal`: the study stops, resumable, instead of scoring it.
     """
-    from .parallel import run_scenario
-    from .rating import rate_curves
+    from cosim.rating.curves import rate_curves
+    from cosim.studies.parallel import run_scenario
     start = time.perf_counter()
     out: dict[str, Any] = {"complete": False, "error": None, "ratings": [], "penalties": []}
     try:

@@ -29,12 +29,12 @@ from typing import Any
 
 import pandas as pd
 
-from .signals import deferred_signals
+from cosim.shared.signals import deferred_signals
 
 Writer = Callable[[Path], None]
 
 RUN_FILES = ("timeseries.parquet", "timeseries.csv", "summary.json", "head_path.png", "forces.png",
-             "animation.mp4", "key_frames.png")   # the last two: cosim.animation, when a scenario asks for them
+             "animation.mp4", "key_frames.png")   # the last two: cosim.views.animation, when a scenario asks for them
 """The files a co-simulation run may write; a folder holding anything else is never replaced."""
 
 

@@ -19,8 +19,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from . import plots
-from .outputs import write_atomic
+from cosim.core.outputs import write_atomic
+from cosim.views import plots
 
 TEST_TIME_COLUMN = "time"
 
@@ -77,7 +77,7 @@ def read_test_data(folder: Path, run_names: Sequence[str]) -> dict[str, pd.DataF
 
 def rate_test_channels(runs: Sequence[RunView]) -> list[ChannelScore]:
     """ISO/TS 18571 of every channel a run's test curves share with its time series."""
-    from .rating import rate_curves
+    from cosim.rating.curves import rate_curves
     scores = []
     for r in runs:
         if r.test is None:

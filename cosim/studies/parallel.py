@@ -17,8 +17,8 @@ from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
-from .fmu import ExtractedFmu
-from .scenario import Scenario
+from cosim.core.fmu import ExtractedFmu
+from cosim.core.scenario import Scenario
 
 # -- worker side -----------------------------------------------------------------------------------------
 _EXTRACTED: dict[str, ExtractedFmu] = {}   # per worker process: FMU path -> unpacked once
@@ -47,8 +47,8 @@ def warm_up() -> int:
     import atexit
 
     import plant  # noqa: F401
-    from . import master  # noqa: F401
-    from . import iso18571
+    from cosim.core import lockstep  # noqa: F401
+    from cosim.rating import iso18571
     iso18571.warm_up()
     if not _WARM:
         atexit.register(_remove_extracted)
@@ -89,7 +89,7 @@ def flatten(data: dict[str, Any], prefix: str = "") -> dict[str, Any]:
 
 def run_scenario(scenario: Scenario):  # noqa: ANN201 - master.Result
     """One run on this worker with its FMU unpacked once; never raises for a failure inside the run."""
-    from .master import run
+    from cosim.core.lockstep import run
     return run(scenario, quiet=True, extracted=extracted_fmu(scenario.fmu_path))
 
 

@@ -11,10 +11,10 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from .master import PEAK_EDGE, Result, figures, run, window_samples
-from .outputs import write_atomic, write_figure, write_json
-from .scenario import PAPER_PULSES, paper_scenario
-from .sled_pulse import pulse_title
+from cosim.core.lockstep import PEAK_EDGE, Result, figures, run, window_samples
+from cosim.core.outputs import write_atomic, write_figure, write_json
+from cosim.core.pulse import pulse_title
+from cosim.core.scenario import PAPER_PULSES, paper_scenario
 
 CONDITIONS = ("cadaver", "relaxed", "braced")
 EMG_CONDITION = "braced_emg"      # the paper's fourth: braced with constant EMG-based activations
@@ -59,7 +59,7 @@ def default_output_root(scenario_set: str = "paper") -> Path:
 def run_matrix(output_root: Path | None = None, workers: int | None = None,
                fmu_path: Path | None = None, plant_overrides: dict[str, Any] | None = None,
                fmu_overrides: dict[str, Any] | None = None, **overrides: Any) -> dict[tuple[str, str], Result]:
-    """Run the six scenarios on Dask workers (`cosim.parallel`; each run is independent: no shared state).
+    """Run the six scenarios on Dask workers (`cosim.studies.parallel`; each run is independent: no shared state).
     `plant_overrides` and `fmu_overrides` are merged into each scenario's own plant options and FMU parameters."""
     root = output_root or default_output_root()
     scenarios = {}
@@ -74,7 +74,7 @@ def run_matrix(output_root: Path | None = None, workers: int | None = None,
     workers = workers or min(len(scenarios), os.cpu_count() or 1)
     if workers <= 1:
         return {key: run(s) for key, s in scenarios.items()}
-    from .parallel import run_all
+    from cosim.studies.parallel import run_all
     return dict(zip(scenarios, run_all(scenarios.values(), n_workers=workers)))
 
 
@@ -365,11 +365,11 @@ def validate(output_root: Path | None = None, workers: int | None = None, fmu_pa
     """Run the matrix, write the table, the combined figures, validation.json and report.html.
     `test_data`: a folder of test curves `<run>.csv` drawn and rated in the report. `scenario_set`
     "physiological" runs the same six with neural delay and activation dynamics in the FMU
-    (cosim/physiology.py) and reports the paper's checks without enforcing them."""
-    from .physiology import scenario_overrides
+    (cosim/studies/physiology.py) and reports the paper's checks without enforcing them."""
+    from cosim.studies.physiology import scenario_overrides
     root = output_root or default_output_root(scenario_set)
     if test_data is not None:   # checked before anything runs
-        from .report import read_test_data
+        from cosim.views.report import read_test_data
         read_test_data(test_data, [])
     overrides.setdefault("key_frames", tuple(overrides.get("pulse_start", 0.0) + t for t in KEY_FRAME_TIMES))
     results = run_matrix(root, workers, fmu_path, **{**scenario_overrides(scenario_set), **overrides})
@@ -402,8 +402,8 @@ def validate(output_root: Path | None = None, workers: int | None = None, fmu_pa
 def write_validation_report(root: Path, table: pd.DataFrame, checks: list[Check],
                             results: dict[tuple[str, str], Result], test_data: Path | None = None) -> Path:
     """report.html beside the other validation files (runs' key frames read from their folders)."""
-    from . import report
-    from .animation import KEY_FRAMES_FILE
+    from cosim.views import report
+    from cosim.views.animation import KEY_FRAMES_FILE
     names = {key: f"{key[0]}_{key[1]}" for key in results}
     tests = report.read_test_data(test_data, list(names.values())) if test_data else {}
     runs = []
@@ -421,6 +421,6 @@ def write_validation_report(root: Path, table: pd.DataFrame, checks: list[Check]
 
 
 def _pulse_duration(scenario: Any) -> float:
-    from .sled_pulse import make_pulse
+    from cosim.core.pulse import make_pulse
     pulse = make_pulse(scenario)
     return max(pulse.t_end - scenario.pulse_start, 0.0)

@@ -1,7 +1,7 @@
 """ISO/TS 18571 objective rating of a simulated curve against a test curve.
 
 The metric is the one of the `objective-rating-metrics` package, computed by its vectorised twin
-`cosim.iso18571` (same formulas, agreement to rounding; the package stays the test oracle); this module brings
+`cosim.rating.iso18571` (same formulas, agreement to rounding; the package stays the test oracle); this module brings
 both curves onto the common time base the standard requires (10 kHz over the interval they share, optionally
 narrowed to a window) and refuses a pair whose magnitudes differ by a factor of about 1000 (mm against m).
 """
@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from . import iso18571
-from .readers import read_table
+from cosim.rating import iso18571
+from cosim.shared.files import read_table
 
 SAMPLE_RATE_HZ = 10_000.0  # ISO/TS 18571: both signals sampled at 10 kHz on one time base
 

@@ -22,7 +22,7 @@ Configuration (TOML), checked before anything runs:
     seed = 1
     failure_score = 10.0        # score of a failed or diverged run
     [[tune.parameter]]
-    name = "posture.kp.trunk_neck"   # an FMU parameter, or a group (see cosim.gains)
+    name = "posture.kp.trunk_neck"   # an FMU parameter, or a group (see cosim.core.gains)
     bounds = [1.0, 64.0]
     scale = "log"                    # or "linear"
     start = 20.0                     # default: the FMU's value
@@ -56,10 +56,10 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from . import gains
-from .objective import Curve, Penalty, evaluate_run, load_curve, load_penalty
-from .outputs import write_atomic, write_figure
-from .studies import FMU_PREFIX, BaseScenario, ConfigError, bounds, load_config, number, unknown_keys
+from cosim.core import gains
+from cosim.core.outputs import write_atomic, write_figure
+from cosim.studies.configs import FMU_PREFIX, BaseScenario, ConfigError, bounds, load_config, number, unknown_keys
+from cosim.studies.objective import Curve, Penalty, evaluate_run, load_curve, load_penalty
 
 _TUNE_KEYS = {"output", "evaluations", "popsize", "sigma0", "seed", "failure_score", "parameter", "scenario",
               "write_runs"}
@@ -199,8 +199,8 @@ def load_tuning(path: str | Path) -> TuningConfig:
 
 def _fmu_variables(fmu_path: Path, where: str) -> dict[str, Any]:
     """The variables (with their units) of a tuned scenario's FMU, by name."""
-    from .fmu import FmuError
-    from .parameters import read_description
+    from cosim.core.fmu import FmuError
+    from cosim.core.parameters import read_description
     try:
         return {v.name: v for v in read_description(fmu_path).modelVariables}
     except FmuError as exc:
@@ -313,7 +313,7 @@ def _new_optimizer(config: TuningConfig) -> Any:
 def tune(config: TuningConfig, scheduler: str | None = None, n_workers: int | None = None, quiet: bool = False,
          fresh: bool = False, workers: Any = None) -> Outcome:
     """Run (or resume) the study; returns the outcome and writes the outputs, also after Ctrl-C."""
-    from .parallel import Workers
+    from cosim.studies.parallel import Workers
     state = _load_state(config, fresh)
     history: list[dict[str, Any]] = []
     if state is None:

@@ -1,6 +1,6 @@
 """Benchmarks: what each part costs, side by side in one process run, and how cost grows with the work.
 
-Entry point: `python -m cosim bench [--smoke] [--output DIR]` (or `python -m bench.run`).
+Entry point: `python -m cosim bench [--smoke] [--output DIR]` (or `python -m cosim.studies.bench.run`).
 Every figure is the median of repeated measurements with its spread (25th..75th percentile), taken
 in this one process so that ratios hold on a noisy, shared machine. The output is a Markdown table
 (printed and written) and a JSON file. `--smoke` runs each measurement briefly: it checks that the
@@ -22,11 +22,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[3]   # cosim/studies/bench/ -> the repository
 BUILD = REPO / "build"
 GROWTH_MUSCLES = (218, 436, 872, 1744)
 GROWTH_STEPS_MS = (1.0, 0.5, 0.25)
-# the lockstep loop's parts (summary loop_breakdown_s, cosim.master.loop_breakdown), per communication step
+# the lockstep loop's parts (summary loop_breakdown_s, cosim.core.lockstep.loop_breakdown), per communication step
 LOOP_PARTS = {
     "step_simulation": "  of which pybullet stepSimulation (the physics)",
     "plant_state_read": "  overhead: plant state read (pybullet's state requests + compiled kinematics)",
@@ -111,9 +111,9 @@ def bench_reference(steps: int, repeats: int) -> Stat:
 
 # -- 3. the FMU through fmpy, as the master drives it ---------------------------------------------------
 def bench_fmpy(fmu_path: Path, steps: int, repeats: int, nodes_box: bool = False) -> tuple[Stat, int, int]:
-    from cosim.fmu import ControllerFmu
-    from modelDescription.tables import default_tables
+    from cosim.core.fmu import ControllerFmu
     from modelDescription.kinematics import nodes_from_frames
+    from modelDescription.tables import default_tables
 
     with ControllerFmu(fmu_path, instance_name="bench") as fmu:
         outputs = fmu.names("activation.", "output")
@@ -148,9 +148,9 @@ def bench_microsteps(fmu_path: Path, steps: int, repeats: int, h: float = 1e-6) 
     """µs per step of the FMU as an explicit FE code drives it: nodes mode, kD != 0 on every joint, h = 1 µs,
     153 node coordinates set, fmi2DoStep, 218 activations read (tests/test_fmu_microsteps.py checks the
     results). At h = 1 µs, µs per step is also seconds of compute per simulated second."""
-    from cosim.fmu import ControllerFmu
-    from modelDescription.tables import default_tables
+    from cosim.core.fmu import ControllerFmu
     from modelDescription.kinematics import nodes_from_frames, rotation_matrix
+    from modelDescription.tables import default_tables
 
     tables = default_tables()
     params = {"input_mode": "nodes", **{f"posture.kd.{j}": 0.05 for j in tables.joint_names}}
@@ -176,7 +176,7 @@ def bench_microsteps(fmu_path: Path, steps: int, repeats: int, h: float = 1e-6) 
 def bench_plant_and_cosim(fmu_path: Path, repeats: int, t_end: float = 0.4,
                           steps_ms: tuple[float, ...] = (1.0,)) -> dict[str, object]:
     from cosim import paper_scenario, run
-    from cosim.master import make_pulse
+    from cosim.core.lockstep import make_pulse
     from plant import Occupant, PlantOptions
 
     results: dict[str, object] = {}
@@ -219,7 +219,7 @@ def bench_plant_and_cosim(fmu_path: Path, repeats: int, t_end: float = 0.4,
             "loop_to_step_simulation": Stat.of(ratios or [float("nan")]),
             "loop_parts_us_per_step": {part: Stat.of(v) for part, v in parts.items()},
             "n_steps": scenario.n_steps,
-            # which paths ran (plant/compiled.py, cosim/compiled_loop.py: compiled, or python and why)
+            # which paths ran (plant/compiled.py, cosim/core/compiled_loop.py: compiled, or python and why)
             "paths": f"plant {recorded.summary.get('plant_step_path')}, loop {recorded.summary.get('master_loop_path')}",
             # cost per simulated second: what grows when h shrinks
             "cosim_s_per_sim_s": Stat.of([c / (h_ms * 1000.0) for c in cosim_runs]),
@@ -397,7 +397,7 @@ def main(smoke: bool = False, output: Path | None = None) -> int:
             "bytes")
         row("7", "FMU instance size with a buffer for a 100 ms delay at h = 0.1 ms (delay.buffer_length = 1002 = d/h + 2)",
             c["instance_delay_100ms_at_0.1ms_bytes"], "bytes")
-    from bench.throughput import measure as measure_throughput, rows as throughput_rows
+    from cosim.studies.bench.throughput import measure as measure_throughput, rows as throughput_rows
     throughput = measure_throughput(2, smoke)
     report["throughput"] = throughput
     for what, value, unit, bound in throughput_rows(throughput):

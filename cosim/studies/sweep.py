@@ -26,8 +26,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from .outputs import write_atomic, write_figure
-from .studies import BaseScenario, ConfigError, bounds, check_key, load_config, unknown_keys
+from cosim.core.outputs import write_atomic, write_figure
+from cosim.studies.configs import BaseScenario, ConfigError, bounds, check_key, load_config, unknown_keys
 
 METHODS = ("grid", "lhs", "list")
 _SWEEP_KEYS = {"scenario", "method", "samples", "seed", "responses", "output", "write_runs", "keys"}
@@ -126,7 +126,7 @@ def _points(method: str, keys: dict[str, Any], samples: int, seed: int) -> list[
 def run_sweep(config: SweepConfig, scheduler: str | None = None, n_workers: int | None = None,
               quiet: bool = False, workers: Any = None) -> pd.DataFrame:
     """Every run of the sweep on Dask; writes output/sweep.parquet and output/sweep.png; returns the table."""
-    from .parallel import Workers
+    from cosim.studies.parallel import Workers
     scenarios = []
     for i, values in enumerate(config.points):
         folder = config.output / "runs" / f"{i:04d}"
@@ -170,7 +170,7 @@ def run_sweep(config: SweepConfig, scheduler: str | None = None, n_workers: int 
 
 
 def _row_task(item: tuple[Any, dict[str, Any]]) -> dict[str, Any]:
-    from .parallel import run_row
+    from cosim.studies.parallel import run_row
     scenario, tags = item
     return run_row(scenario, tags)
 

@@ -9,7 +9,7 @@ without `output.folder` the results go to results/<name> in the current folder. 
 resolve to a file is rejected with the resolved path in the message.
 
 Pulse kinds: `half_sine` (peak_g, delta_v_kmh, start), `csv` (a file of time and sled deceleration, see
-cosim.sled_pulse: positive = decelerating, m/s^2 or G by its header), `none` (no pulse: the occupant
+cosim.core.pulse: positive = decelerating, m/s^2 or G by its header), `none` (no pulse: the occupant
 only sits, for settling and static checks).
 """
 from __future__ import annotations
@@ -23,7 +23,7 @@ from pathlib import Path
 from collections.abc import Iterable
 from typing import Any
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]   # cosim/core/ -> the repository
 DEFAULT_FMU = REPO / "build" / "MuscleController.fmu"
 
 CONDITION_MODES = {"cadaver": "none", "relaxed": "posture", "braced": "total", "braced_emg": "open loop"}
@@ -209,7 +209,7 @@ def scenario_from_dict(data: dict[str, Any], base_dir: Path | None = None) -> Sc
         if not csv_path.is_file():
             raise ScenarioError(f"scenario key 'pulse.csv' = {get('pulse.csv')!r}: file {csv_path} not found "
                                 f"(relative paths in a scenario are taken from its folder, {base})")
-        from .sled_pulse import PulseError, read_csv_pulse
+        from cosim.core.pulse import PulseError, read_csv_pulse
         try:
             read_csv_pulse(csv_path, t_start=float(get("pulse.start")))
         except PulseError as exc:

@@ -1,7 +1,7 @@
 """What sweeps and tuning share: a base scenario as data, scenario keys set on it, and checks with the key named.
 
 A study configuration names scenario keys as in a scenario TOML (`pulse.peak_g`, `time.step`, `condition`),
-plant options (`plant.<option>`) and FMU parameters (`fmu.parameters.<name or group>`, see `cosim.gains`).
+plant options (`plant.<option>`) and FMU parameters (`fmu.parameters.<name or group>`, see `cosim.core.gains`).
 Every value is applied to the scenario's data and the result goes through the scenario checker, so a
 study is rejected before anything runs, with the key named, exactly as a scenario file would be.
 """
@@ -14,8 +14,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from . import gains
-from .scenario import _SCHEMA, DEFAULT_SCENARIO, Scenario, ScenarioError, scenario_from_dict
+from cosim.core import gains
+from cosim.core.scenario import _SCHEMA, DEFAULT_SCENARIO, Scenario, ScenarioError, scenario_from_dict
 
 FMU_PREFIX = "fmu.parameters."
 PLANT_PREFIX = "plant."

@@ -22,7 +22,7 @@ from fmpy import extract, platform, platform_tuple, sharedLibraryExtension
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 
-from .signals import deferred_signals
+from cosim.shared.signals import deferred_signals
 
 _STATUS = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", 5: "Pending"}
 _libc = ctypes.CDLL(None)
@@ -79,9 +79,9 @@ class ExtractedFmu:
 
     @classmethod
     def of(cls, fmu_path: Path | str, model_description: Any = None) -> "ExtractedFmu":
-        """`model_description`: the FMU's, when the caller has read it already (cosim.parameters).
+        """`model_description`: the FMU's, when the caller has read it already (cosim.core.parameters).
         A broken archive or a missing binary is an FmuError, and no unpacked copy is left behind."""
-        from .parameters import read_description
+        from cosim.core.parameters import read_description
         fmu_path = Path(fmu_path)
         md = model_description or read_description(fmu_path)
         if md.coSimulation is None:
@@ -140,7 +140,7 @@ class ControllerFmu:
 
     def __init__(self, fmu_path: Path | str, instance_name: str = "controller", logging_on: bool = False,
                  model_description: Any = None, extracted: ExtractedFmu | None = None) -> None:
-        """`model_description`: the FMU's, when the caller has read it already (cosim.parameters)."""
+        """`model_description`: the FMU's, when the caller has read it already (cosim.core.parameters)."""
         fmu_path = Path(fmu_path)
         self._owns_files = extracted is None
         files = extracted or ExtractedFmu.of(fmu_path, model_description)
@@ -247,8 +247,8 @@ class ControllerFmu:
 
     def set_parameter(self, name: str, value: Any) -> None:
         """Set one parameter, checked first by name, type and range against the model description
-        (cosim.parameters: no coercion; an enumeration-like parameter also by item name)."""
-        from .parameters import check_parameters, check_value
+        (cosim.core.parameters: no coercion; an enumeration-like parameter also by item name)."""
+        from cosim.core.parameters import check_parameters, check_value
         var = self.variables.get(name)
         if var is None:
             check_parameters(self.model_description, {name: value})   # raises, naming the closest parameter
@@ -294,7 +294,7 @@ class ControllerFmu:
         return self._out_values
 
     def step_functions(self) -> tuple[tuple[int, int, int], int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """The step path for compiled callers (cosim/compiled_loop.py), after `initialize`: the addresses of
+        """The step path for compiled callers (cosim/core/compiled_loop.py), after `initialize`: the addresses of
         fmi2SetReal, fmi2DoStep and fmi2GetReal, the component, and the input and output value references and
         buffers (those `set_inputs` and `get_outputs` use)."""
         address = lambda f: ctypes.cast(f, ctypes.c_void_p).value       # noqa: E731

@@ -19,12 +19,12 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from .fmu import ControllerFmu, FmuError
-from .outputs import ResultFolder, table_files
-from .parameters import check_parameters, read_description
-from .readers import read_table
-from .scenario import DEFAULT_FMU
-from .signals import handle_signals
+from cosim.core.fmu import ControllerFmu, FmuError
+from cosim.core.outputs import ResultFolder, table_files
+from cosim.core.parameters import check_parameters, read_description
+from cosim.core.scenario import DEFAULT_FMU
+from cosim.shared.files import read_table
+from cosim.shared.signals import handle_signals
 
 INPUT_PREFIXES = ("joint.", "force.", "node.", "box.")
 # Columns of the master's time series that are not FMU inputs (plant read-outs and FMU outputs).
@@ -100,7 +100,7 @@ def replay_file(kinematics: Path, output_folder: Path, fmu_path: Path = DEFAULT_
                 parameters: Mapping[str, Any] | None = None) -> tuple[list[Path], dict[str, Any]]:
     """Replay a CSV/Parquet file into output_folder/activations.{parquet,csv}. The parameters of a run's own
     time series (its summary.json) apply unless overridden by `parameters`; returns (files, parameters used).
-    The two files are one set, written as a run's are (cosim.outputs), after the parameters are checked."""
+    The two files are one set, written as a run's are (cosim.core.outputs), after the parameters are checked."""
     used = {**run_parameters(kinematics), **dict(parameters or {})}
     table = read_table(kinematics)
     check_parameters(read_description(fmu_path), used)   # before the folder is touched or the FMU unpacked

@@ -3,7 +3,7 @@
 "Test" curves come from one run with known gains (the paper's: posture P gains 8 / 10 / 2 rad^-1 for the
 trunk and neck, arms and legs; force P and I gains 0.002 N^-1 and 0.1 N^-1 s^-1 at every contact). The
 tuner starts from gains perturbed by factors 2 to 3 (up and down) and searches log-scaled bounds of
-known / 6 .. known x 6. Entry point: `make twin` (or `python -m bench.twin [--evaluations N]`), which writes
+known / 6 .. known x 6. Entry point: `make twin` (or `python -m cosim.studies.bench.twin [--evaluations N]`), which writes
 results/twin/: the test curves, the configuration, the study, recovery.md (known, start, found, error) and
 sensitivity.md (the objective, and every channel's 1 - rating, with one gain alone at ×0.5, ×0.9, ×1.1 and
 ×1.5 of its known value: a gain the curves cannot identify leaves them near 0).
@@ -22,7 +22,7 @@ from typing import Any
 
 import pandas as pd
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[3]   # cosim/studies/bench/ -> the repository
 
 KNOWN = {"posture.kp.trunk_neck": 8.0, "posture.kp.upper": 10.0, "posture.kp.lower": 2.0,
          "force.kp.contacts": 0.002, "force.ki.contacts": 0.1}
@@ -59,9 +59,9 @@ def write_test_curves(folder: Path, t_end: float = 0.4, known: dict[str, float] 
     """One run with the known gains; its channels written as a test CSV (units in the header)."""
     import tomllib
 
-    from cosim.master import run
-    from cosim.studies import FMU_PREFIX, BaseScenario
-    from cosim.units import CONVERSIONS
+    from cosim.core.lockstep import run
+    from cosim.core.units import CONVERSIONS
+    from cosim.studies.configs import FMU_PREFIX, BaseScenario
     folder.mkdir(parents=True, exist_ok=True)
     base = BaseScenario(tomllib.loads(scenario_toml(t_end)), folder, "twin")
     values = {FMU_PREFIX + k: v for k, v in (known or KNOWN).items()}
@@ -108,9 +108,9 @@ SENSITIVITY_FACTORS = (0.5, 0.9, 1.1, 1.5)
 def sensitivities(folder: Path, workers: Any, factors: tuple[float, ...] = SENSITIVITY_FACTORS) -> pd.DataFrame:
     """The tuning's objective (and every channel's 1 - rating) when one known gain alone is multiplied by each of
     `factors`, the others at their known values: 0 means the curves cannot tell that gain's change."""
-    from cosim.objective import evaluate_run
-    from cosim.studies import FMU_PREFIX
-    from cosim.tune import load_tuning, score
+    from cosim.studies.configs import FMU_PREFIX
+    from cosim.studies.objective import evaluate_run
+    from cosim.studies.tune import load_tuning, score
     config = load_tuning(folder / "tune.toml")
     s = config.scenarios[0]
     known = {p.name: p.known for p in config.parameters}
@@ -148,9 +148,9 @@ def _commit() -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from cosim.parallel import Workers
-    from cosim.tune import load_tuning, tune
-    parser = argparse.ArgumentParser(prog="python -m bench.twin", description=__doc__)
+    from cosim.studies.parallel import Workers
+    from cosim.studies.tune import load_tuning, tune
+    parser = argparse.ArgumentParser(prog="python -m cosim.studies.bench.twin", description=__doc__)
     parser.add_argument("--evaluations", type=int, default=400)
     parser.add_argument("--output", default=str(REPO / "results" / "twin"))
     parser.add_argument("--workers", type=int)

@@ -1,12 +1,12 @@
 """Where validate's checks hold over two plant assumptions (or controller parameters) at once: a map written
 into docs/plant.md.
 
-Run: .venv/bin/python -m bench.findings_map [--x KEY=V1,V2,...] [--y KEY=V1,V2,...] [--set KEY=V ...]
+Run: .venv/bin/python -m cosim.studies.bench.findings_map [--x KEY=V1,V2,...] [--y KEY=V1,V2,...] [--set KEY=V ...]
                                              [--section NAME] [--workers N] [--no-write]
 
 KEY is a numeric plant option (belt_slack), `initial_posture.` and a rotation of plant/joint_properties.csv (deg;
 without its side for both: initial_posture.shoulder.extension_flexion) or `fmu.` and an FMU parameter or gain
-group of `cosim.gains` (fmu.posture.kp.trunk_neck). The sensitivity table (`bench.sensitivity`) moves one
+group of `cosim.core.gains` (fmu.posture.kp.trunk_neck). The sensitivity table (`cosim.studies.bench.sensitivity`) moves one
 assumption at a time; this map moves two together over a grid, with the `--set` values held in every cell.
 Each cell repeats the validation runs and shows how many of validate's enforced checks pass, with a letter for
 each one that fails (the legend below the map). The cell of today's defaults is in bold (none when a `--set`
@@ -22,13 +22,13 @@ from pathlib import Path
 from string import ascii_uppercase
 from typing import NamedTuple
 
-from bench.sensitivity import (FMU_PREFIX, POSTURE_PREFIX, add_common_arguments, add_setting_argument, check_settings,
+from cosim.studies.bench.sensitivity import (FMU_PREFIX, POSTURE_PREFIX, add_common_arguments, add_setting_argument, check_settings,
                                inadmissible, parse_values, posture_rotations, publish, split_settings,
                                validation_checks)
-from cosim import gains
+from cosim.core import gains
 from plant.options import PlantOptions, read_joint_properties
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[3]   # cosim/studies/bench/ -> the repository
 DOC = REPO / "docs" / "plant.md"
 SECTION = "findings-map"
 
@@ -138,7 +138,7 @@ def nominal_value(option: str, fmu: Path | None = None) -> float | None:
     """Today's default of a plant option (belt_slack None: the retractor's lock-up slack) or of an FMU
     parameter (`fmu.` key: its start value in the FMU) or a rotation's initial angle (`initial_posture.` key, deg)."""
     if option.startswith(FMU_PREFIX):
-        from cosim.scenario import DEFAULT_FMU
+        from cosim.core.scenario import DEFAULT_FMU
         return gains.default_value(option[len(FMU_PREFIX):], fmu or DEFAULT_FMU)
     if option.startswith(POSTURE_PREFIX):
         rotation = posture_rotations(option[len(POSTURE_PREFIX):])[0]

@@ -22,13 +22,13 @@ import pandas as pd
 
 from modelDescription.tables import Tables, default_tables, load_tables
 
-from .fmu import ControllerFmu, ExtractedFmu, FmuError
-from .outputs import ResultFolder, figure_writer, json_writer, table_files
-from .scenario import FMU_DYNAMICS_ON, OPEN_LOOP_CONDITIONS, Scenario
-from .signals import Interrupted, deferred_signals, handle_signals, mark_handled, pause_point
-from .signals import pending as pending_interrupt
-from .sled_pulse import describe_pulse, make_pulse, pulse_title
-from .units import column_units, units_by_group
+from cosim.core.fmu import ControllerFmu, ExtractedFmu, FmuError
+from cosim.core.outputs import ResultFolder, figure_writer, json_writer, table_files
+from cosim.core.pulse import describe_pulse, make_pulse, pulse_title
+from cosim.core.scenario import FMU_DYNAMICS_ON, OPEN_LOOP_CONDITIONS, Scenario
+from cosim.core.units import column_units, units_by_group
+from cosim.shared.signals import Interrupted, deferred_signals, handle_signals, mark_handled, pause_point
+from cosim.shared.signals import pending as pending_interrupt
 
 
 class PlantDiverged(RuntimeError):
@@ -52,7 +52,7 @@ class Result:
     timeseries: pd.DataFrame
     summary: dict[str, Any]
     files: list[Path] = field(default_factory=list)
-    pictures: Any = None          # cosim.animation.RunPictures when the scenario asked for pictures
+    pictures: Any = None          # cosim.views.animation.RunPictures when the scenario asked for pictures
 
     @property
     def complete(self) -> bool:
@@ -116,7 +116,7 @@ def run(scenario: Scenario, quiet: bool = True, extracted: ExtractedFmu | None =
     `extracted`: the scenario's FMU already unpacked (a worker reuses it between runs).
 
     Before anything is built, the scenario's FMU parameters are checked against the FMU's model
-    description (cosim.parameters) and the output folder is checked and locked (cosim.outputs).
+    description (cosim.core.parameters) and the output folder is checked and locked (cosim.core.outputs).
     Never raises for a failure inside the run (FMU error status, plant divergence): the time series
     up to that point is kept and the summary says `complete: false` with the time and the cause.
     Errors found before anything runs raise: ScenarioError (bad parameter), FmuError (missing or
@@ -124,7 +124,7 @@ def run(scenario: Scenario, quiet: bool = True, extracted: ExtractedFmu | None =
     SIGINT and SIGTERM (handled alike while run() runs in the main thread) commit the partial result
     with `complete: false` and raise RunInterrupted carrying it.
     """
-    from .parameters import check_scenario, read_description
+    from cosim.core.parameters import check_scenario, read_description
 
     wall_start = wallclock.perf_counter()
     with handle_signals():
@@ -281,7 +281,7 @@ def _lockstep(scenario: Scenario, tables: Tables, fmu: ControllerFmu | None, occ
     plant_timers = getattr(occupant, "timers", {})
     timers_before = dict(plant_timers)     # (the reads above, before the loop, are not the loop's)
     if getattr(occupant, "_compiled", None) is not None:
-        from .compiled_loop import warm_up
+        from cosim.core.compiled_loop import warm_up
         warm_up(occupant._compiled.data)   # the compiled loop's one-off loading, before the loop's clock
     # (after the warm-up: a first run's compilation, ~20 s, would otherwise show as the first steps' rate)
     bar = tqdm(total=n_steps, delay=1.0, disable=quiet, unit="step", desc=scenario.name, leave=False)
@@ -367,8 +367,8 @@ def _lockstep(scenario: Scenario, tables: Tables, fmu: ControllerFmu | None, occ
 def _compiled_loop(scenario: Scenario, tables: Tables, occupant: Any, fmu: ControllerFmu | None,
                    constant: np.ndarray | None, rec: _Recorder, pictures: Any, with_energy: bool,
                    previous_nodes: np.ndarray, initial_inputs: np.ndarray) -> Any:
-    """The compiled loop's data (cosim/compiled_loop.py), or why the Python loop runs (a string)."""
-    from . import compiled_loop
+    """The compiled loop's data (cosim/core/compiled_loop.py), or why the Python loop runs (a string)."""
+    from cosim.core import compiled_loop
     n_sub = int(round(scenario.step / occupant._h)) if hasattr(occupant, "_h") else 0
     whole = n_sub >= 1 and abs(n_sub * occupant._h - scenario.step) <= 1e-9 * max(1.0, scenario.step)
     path = compiled_loop.plan(occupant, fmu, pictures, with_energy, n_sub if whole else None)
@@ -389,9 +389,9 @@ def _compiled_loop(scenario: Scenario, tables: Tables, occupant: Any, fmu: Contr
 
 
 def _run_compiled(scenario: Scenario, occupant: Any, fmu: ControllerFmu | None, loop: Any, bar: Any) -> None:
-    """The steps in compiled chunks (cosim/compiled_loop.py); raises what the Python loop raises for the same
+    """The steps in compiled chunks (cosim/core/compiled_loop.py); raises what the Python loop raises for the same
     failure (the FMU's and the read-outs' wall time are in loop.timers)."""
-    from . import compiled_loop as cl
+    from cosim.core import compiled_loop as cl
     n_steps, h, half = scenario.n_steps, scenario.step, scenario.n_steps // 2
     n = 0
     while True:
@@ -468,7 +468,7 @@ def _pictures(scenario: Scenario, occupant: Any) -> Any:
     """A RunPictures when the scenario asks for an animation or key frames, else None (no cost)."""
     if not (scenario.animate or scenario.key_frames):
         return None
-    from .animation import RunPictures
+    from cosim.views.animation import RunPictures
     return RunPictures(occupant, scenario.t_start, scenario.t_end,
                        scenario.animation_interval if scenario.animate else None, scenario.animation_fps,
                        scenario.key_frames, scenario.pulse_start)
@@ -588,8 +588,8 @@ def summarize(scenario: Scenario, ts: pd.DataFrame, error: str | None, wall_time
 
 
 def figures(results: list[Result], title: str) -> tuple[Any, Any]:
-    """The head-path and reaction-force figures of runs on one pulse (plain data handed to cosim.plots)."""
-    from . import plots
+    """The head-path and reaction-force figures of runs on one pulse (plain data handed to cosim.views.plots)."""
+    from cosim.views import plots
     from modelDescription.tables import default_tables
     paths, time, steering, pedal, colors = {}, {}, {}, {}, {}
     for r in results:

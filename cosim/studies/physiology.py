@@ -53,9 +53,9 @@ SENSITIVITY_DELAYS_S = (0.0, 0.010, 0.020, LOOP_DELAY_S, 0.070)
 def delay_sensitivity(delays: tuple[float, ...] = SENSITIVITY_DELAYS_S, workers: int | None = None,
                       output_root: Path | None = None, fmu_path: Path | None = None) -> pd.DataFrame:
     """The six runs with activation dynamics and each loop delay in `delays` (both paths): one row per run."""
-    from .outputs import write_atomic
-    from .scenario import REPO
-    from .validate import run_matrix, summary_table
+    from cosim.core.outputs import write_atomic
+    from cosim.core.scenario import REPO
+    from cosim.studies.validate import run_matrix, summary_table
     root = output_root or REPO / "results" / "delay_sensitivity"
     tables = []
     for delay in delays:
@@ -70,7 +70,7 @@ def delay_sensitivity(delays: tuple[float, ...] = SENSITIVITY_DELAYS_S, workers:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """`python -m cosim.physiology`: the delay-sensitivity table (Markdown) of the physiological set."""
+    """`python -m cosim.studies.physiology`: the delay-sensitivity table (Markdown) of the physiological set."""
     import argparse
     parser = argparse.ArgumentParser(description=main.__doc__)
     parser.add_argument("--workers", type=int, help="worker processes (default: one per core)")

@@ -1,6 +1,6 @@
 """Throughput of sweeps, tuning evaluations and `cosim validate` on Dask workers, as ratios.
 
-Entry point: `python -m bench.throughput [--smoke] [--workers W]` (or `python -m cosim bench --throughput`);
+Entry point: `python -m cosim.studies.bench.throughput [--smoke] [--workers W]` (or `python -m cosim bench --throughput`);
 also part of `python -m cosim bench`. All figures come from one process on one cluster, once its workers are
 up (each has imported the master, loaded the rating's compiled code and run once). "One run's wall time" is
 that run's own task measured alone on an otherwise idle cluster in the same bench run: half of the alone
@@ -41,7 +41,7 @@ def _timed(fn: Any) -> float:
 
 def _validate_task(scenario: Any) -> tuple[Any, float, float]:
     """run_scenario as `cosim validate` calls it (the whole Result comes back), with its wall and CPU time."""
-    from cosim.parallel import run_scenario
+    from cosim.studies.parallel import run_scenario
     wall, cpu = time.perf_counter(), time.process_time()
     result = run_scenario(scenario)
     return result, time.perf_counter() - wall, time.process_time() - cpu
@@ -85,12 +85,12 @@ def _bracketed(workers: Any, task: Any, items: list[Any], times: Any) -> dict[st
 
 
 def measure(n_workers: int = 2, smoke: bool = False) -> dict[str, Any]:
-    from bench import twin
-    from cosim.objective import evaluate_run
-    from cosim.parallel import Workers, run_row
-    from cosim.scenario import PAPER_PULSES, paper_scenario
-    from cosim.tune import load_tuning, tune
-    from cosim.validate import CONDITIONS
+    from cosim.core.scenario import PAPER_PULSES, paper_scenario
+    from cosim.studies.bench import twin
+    from cosim.studies.objective import evaluate_run
+    from cosim.studies.parallel import Workers, run_row
+    from cosim.studies.tune import load_tuning, tune
+    from cosim.studies.validate import CONDITIONS
 
     t_end = 0.0 if smoke else 0.4     # the 0.6 s braced 5.0 G run (from -0.2 s)
     repeats = 2 if smoke else 5
@@ -174,7 +174,7 @@ def rows(result: dict[str, Any]) -> list[tuple[str, str, str, str]]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m bench.throughput", description=__doc__)
+    parser = argparse.ArgumentParser(prog="python -m cosim.studies.bench.throughput", description=__doc__)
     parser.add_argument("--smoke", action="store_true")
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args(argv)

@@ -19,7 +19,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from .scenario import ScenarioError
+from cosim.core.scenario import ScenarioError
 
 # Integer ranges of the FMI types (FMI 2.0 Integer and Enumeration are C int; FMI 3.0 Enumeration is int64).
 _INTEGER_RANGES = {
@@ -57,12 +57,12 @@ def named_values(variable: Any) -> dict[str, int]:
     """The item names of an enumeration-like parameter and their values (empty when it has none).
 
     The items of its declared Enumeration type, or the "1 = none, 2 = posture" values its (type's)
-    description documents (cosim.fmu.parameter_items, for Integer-typed modes); failing both, for the
+    description documents (cosim.core.fmu.parameter_items, for Integer-typed modes); failing both, for the
     project's three modes, modelDescription.generate.ENUMERATIONS.
     """
     if variable.type not in _INTEGER_RANGES and variable.type != "Enumeration":
         return {}
-    from .fmu import parameter_items
+    from cosim.core.fmu import parameter_items
     items = parameter_items(variable)
     if items:
         return items
@@ -180,10 +180,10 @@ def read_description(fmu_path: Path | str) -> Any:
     """The model description of an FMU archive, read without unpacking it; FmuError if it cannot be read."""
     from fmpy import read_model_description
 
-    from .fmu import FmuError
+    from cosim.core.fmu import FmuError
     fmu_path = Path(fmu_path)
     if not fmu_path.is_file():
-        from .scenario import DEFAULT_FMU, REPO
+        from cosim.core.scenario import DEFAULT_FMU, REPO
         hint = (f"build it with `make fmu` in {REPO}" if fmu_path.resolve() == DEFAULT_FMU else
                 f"the repository's FMU, built by `make fmu` in {REPO}, is {DEFAULT_FMU}")
         raise FmuError(f"FMU {fmu_path.resolve()} not found ({hint})")

@@ -1,8 +1,8 @@
-"""The lockstep loop compiled: chunks of communication steps in one numba call each (cosim/master.py `_lockstep`).
+"""The lockstep loop compiled: chunks of communication steps in one numba call each (cosim/core/lockstep.py `_lockstep`).
 
 Per step, with no Python in between: the plant's read-out row (plant/kernels.py readout_row) and the recorder row
 in place, the divergence check (NaN, speed bound), the FMU's inputs from the same read-outs, fmi2SetReal,
-fmi2DoStep and fmi2GetReal through the FMU library's own function pointers (cosim/fmu.py `step_functions`), the
+fmi2DoStep and fmi2GetReal through the FMU library's own function pointers (cosim/core/fmu.py `step_functions`), the
 activations and control signals into the row, then the plant's compiled substeps (plant/compiled.py). A chunk
 ends early on any failure with a code that the master turns into the same error as the Python loop's. The master
 runs chunks of at most CHUNK steps, so that Ctrl-C, the progress bar and the test pause points are served
@@ -56,7 +56,7 @@ def run_chunk(plant, L, n0, n1):
     for n in range(n0, n1):
         t = t_start + n * h
         start = compiled.now(fn[F_CLOCK], ts)
-        # ---- the plant's columns of row n (cosim/master.py _record_plant) and the FMU's sample
+        # ---- the plant's columns of row n (cosim/core/lockstep.py _record_plant) and the FMU's sample
         compiled.kernels.readout_row(*plant.row)
         rec = L.rec
         rec[n, 0] = t
@@ -97,7 +97,7 @@ def run_chunk(plant, L, n0, n1):
             return TOO_FAST
         if n == n_steps:
             return FINISHED
-        # ---- the FMU (cosim/fmu.py ControllerFmu.set_inputs, do_step, get_outputs)
+        # ---- the FMU (cosim/core/fmu.py ControllerFmu.set_inputs, do_step, get_outputs)
         start = compiled.now(fn[F_CLOCK], ts)
         if with_fmu:
             for i in range(L.in_values.shape[0]):

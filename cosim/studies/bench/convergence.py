@@ -1,6 +1,6 @@
 """Convergence of the contact forces in the substep: every validation run at the default substep and at half of it.
 
-Run: .venv/bin/python -m bench.convergence [--workers N] [--substep S]
+Run: .venv/bin/python -m cosim.studies.bench.convergence [--workers N] [--substep S]
 For each of validate's eight runs and each contact surface (seat pan, seat back, each hand, each foot; the belt
 excluded) it prints the peak resultant force of the whole run at both substeps and their relative difference,
 |a - b| / max(a, b). The contacts are meant to change by less than 10 % (docs/plant.md, "Solver and step").
@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from cosim.validate import run_matrix
+from cosim.studies.validate import run_matrix
 from plant.options import PlantOptions
 
 SURFACES = ("pan", "back", "hand_r", "hand_l", "foot_r", "foot_l")

@@ -1,10 +1,10 @@
 """Sensitivity of the paper's findings to the plant's assumed constants (each +-50 %), written into docs/plant.md.
 
-Run: .venv/bin/python -m bench.sensitivity [--workers N] [--no-write] [--set KEY=V ... --no-write]
+Run: .venv/bin/python -m cosim.studies.bench.sensitivity [--workers N] [--no-write] [--set KEY=V ... --no-write]
 For each variant the six validation runs are repeated with one plant option changed; the table shows which
 of validate's findings still pass (the physics checks are listed as a count). `--set` moves the base of every
 row (KEY a plant option, initial_posture.<rotation> or fmu.<FMU parameter or gain group>, as in
-`bench.findings_map`); the rows of a key it holds are left out, and the table is printed only (the one in
+`cosim.studies.bench.findings_map`); the rows of a key it holds are left out, and the table is printed only (the one in
 docs/plant.md is the defaults').
 
 A key initial_posture.<rotation> sets that rotation's initial angle (deg, the sign of plant/joint_properties.csv);
@@ -17,11 +17,11 @@ import argparse
 import tempfile
 from pathlib import Path
 
-from cosim import gains
-from cosim.validate import Check, physics_checks, qualitative_checks, run_matrix
+from cosim.core import gains
+from cosim.studies.validate import Check, physics_checks, qualitative_checks, run_matrix
 from plant.options import PlantOptions, read_joint_properties
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[3]   # cosim/studies/bench/ -> the repository
 DOC = REPO / "docs" / "plant.md"
 BEGIN, END = "<!-- sensitivity:begin -->", "<!-- sensitivity:end -->"
 
@@ -128,7 +128,7 @@ def parse_setting(text: str) -> tuple[str, float]:
 def split_settings(settings: dict[str, float], fmu: Path | None = None) -> tuple[dict, dict]:
     """Keys as on the command line -> (plant options, FMU parameters); an FMU key's group stands for all its
     members. gains.ParameterError names an unknown FMU key."""
-    from cosim.scenario import DEFAULT_FMU
+    from cosim.core.scenario import DEFAULT_FMU
     plant, controller = {}, {}
     for key, value in settings.items():
         if key.startswith(FMU_PREFIX):
@@ -159,7 +159,7 @@ def check_settings(parser: argparse.ArgumentParser, settings: dict[str, float], 
 def inadmissible(options: dict) -> str | None:
     """Why the plant options cannot be run (a joint of some condition's occupant would start outside its range
     of motion: plant.initial_posture), or None."""
-    from cosim.scenario import PLANT_CONDITIONS
+    from cosim.core.scenario import PLANT_CONDITIONS
     from plant import PlantOptionError, initial_posture
     for condition in dict.fromkeys(PLANT_CONDITIONS.values()):
         try:
