@@ -32,7 +32,7 @@ from typing import Any, Iterable
 import numpy as np
 from fmpy import extract, read_model_description
 
-from cosim.core.fmu import parameter_items
+from cosim.core.parameters import parameter_items
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (FMU2Slave, calloc, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2CoSimulation, free)

@@ -13,7 +13,7 @@ import pytest
 
 import plant
 from cosim import paper_scenario, run
-from cosim.core.fmu import FmuError
+from cosim.core.parameters import FmuError
 from cosim.core.replay import replay
 
 REPO = Path(__file__).resolve().parents[1]

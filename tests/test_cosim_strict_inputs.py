@@ -13,7 +13,8 @@ from pathlib import Path
 import pytest
 
 from cosim import paper_scenario, run
-from cosim.core.fmu import ControllerFmu, FmuError
+from cosim.core.fmu import ControllerFmu
+from cosim.core.parameters import FmuError
 from cosim.core.scenario import ScenarioError, scenario_from_dict
 
 REPO = Path(__file__).resolve().parents[1]

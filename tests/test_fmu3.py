@@ -12,7 +12,7 @@ import pytest
 from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
-from cosim.core.fmu import parameter_items
+from cosim.core.parameters import parameter_items
 from fmu_driver import FmuDriver
 from modelDescription.tables import Tables
 

@@ -13,7 +13,7 @@ import numpy as np
 from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
-from cosim.core.fmu import parameter_items
+from cosim.core.parameters import parameter_items
 from modelDescription.tables import BOX_COMPONENTS, Tables
 
 REPO = Path(__file__).resolve().parents[1]

@@ -491,8 +491,8 @@ def test_emg_levels_push_less_than_total_control(fmu_path):
 
 
 def test_emg_file_errors_name_the_problem(tmp_path):
-    from cosim.core.fmu import FmuError
     from cosim.core.lockstep import load_constant_activations
+    from cosim.core.parameters import FmuError
     bad = tmp_path / "emg.csv"
     bad.write_text("muscle,activation\nA,0.2\nA,0.3\n")
     with pytest.raises(FmuError, match="listed twice"):

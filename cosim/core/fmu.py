@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import ctypes
 import os
-import re
 import shutil
 import tempfile
 from collections.abc import Mapping, Sequence
@@ -22,6 +21,9 @@ from fmpy import extract, platform, platform_tuple, sharedLibraryExtension
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 
+# FmuError and parameter_items live with the parameter check (which must not import this module, the ctypes
+# side of the FMU); they are re-used here, not re-exported for others.
+from cosim.core.parameters import FmuError, check_parameters, check_value, parameter_items, read_description
 from cosim.shared.signals import deferred_signals
 
 _STATUS = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", 5: "Pending"}
@@ -29,10 +31,6 @@ _libc = ctypes.CDLL(None)
 _libc.calloc.restype = ctypes.c_void_p
 _libc.calloc.argtypes = [ctypes.c_size_t, ctypes.c_size_t]
 _libc.free.argtypes = [ctypes.c_void_p]
-
-
-class FmuError(RuntimeError):
-    """An FMU call failed; the message names the call, its status and what the FMU logged."""
 
 
 @dataclass
@@ -43,22 +41,6 @@ class FmuLog:
 
     def last(self, n: int = 5) -> str:
         return "; ".join(f"[{s}] {m}" for _, s, _, m in self.records[-n:])
-
-
-_ITEM = re.compile(r"(-?\d+) = ([A-Za-z_]\w*)")
-
-
-def parameter_items(variable: Any) -> dict[str, int]:
-    """Item name -> value of an enumerated parameter, read from the model description (fmpy's
-    ModelVariable): the items of an FMI Enumeration type, or, for an Integer (FMI 3.0: Int32) parameter
-    such as `mode`, the "<value> = <name>" entries of its declared type's description (FMI 3.0; fmpy does
-    not read it for FMI 2.0) or of its own description ("control mode: 1 = none, 2 = posture, 3 = total"),
-    as docs/design.md documents. Empty when the variable has no named values."""
-    declared = getattr(variable, "declaredType", None)
-    if declared is not None and declared.items:
-        return {item.name: int(item.value) for item in declared.items}
-    text = (declared.description if declared is not None else None) or variable.description or ""
-    return {name: int(value) for value, name in _ITEM.findall(text)}
 
 
 def _vr_array(vrs: Sequence[int]) -> np.ndarray:
@@ -81,7 +63,6 @@ class ExtractedFmu:
     def of(cls, fmu_path: Path | str, model_description: Any = None) -> "ExtractedFmu":
         """`model_description`: the FMU's, when the caller has read it already (cosim.core.parameters).
         A broken archive or a missing binary is an FmuError, and no unpacked copy is left behind."""
-        from cosim.core.parameters import read_description
         fmu_path = Path(fmu_path)
         md = model_description or read_description(fmu_path)
         if md.coSimulation is None:
@@ -248,7 +229,6 @@ class ControllerFmu:
     def set_parameter(self, name: str, value: Any) -> None:
         """Set one parameter, checked first by name, type and range against the model description
         (cosim.core.parameters: no coercion; an enumeration-like parameter also by item name)."""
-        from cosim.core.parameters import check_parameters, check_value
         var = self.variables.get(name)
         if var is None:
             check_parameters(self.model_description, {name: value})   # raises, naming the closest parameter

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import re
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -29,6 +30,26 @@ _INTEGER_RANGES = {
 }
 _FLOAT_TYPES = {"Real": 1.7976931348623157e308, "Float64": 1.7976931348623157e308, "Float32": 3.4028234663852886e38}
 SETTABLE_CAUSALITIES = ("parameter", "structuralParameter")
+
+
+class FmuError(RuntimeError):
+    """An FMU call failed; the message names the call, its status and what the FMU logged."""
+
+
+_ITEM = re.compile(r"(-?\d+) = ([A-Za-z_]\w*)")
+
+
+def parameter_items(variable: Any) -> dict[str, int]:
+    """Item name -> value of an enumerated parameter, read from the model description (fmpy's
+    ModelVariable): the items of an FMI Enumeration type, or, for an Integer (FMI 3.0: Int32) parameter
+    such as `mode`, the "<value> = <name>" entries of its declared type's description (FMI 3.0; fmpy does
+    not read it for FMI 2.0) or of its own description ("control mode: 1 = none, 2 = posture, 3 = total"),
+    as docs/design.md documents. Empty when the variable has no named values."""
+    declared = getattr(variable, "declaredType", None)
+    if declared is not None and declared.items:
+        return {item.name: int(item.value) for item in declared.items}
+    text = (declared.description if declared is not None else None) or variable.description or ""
+    return {name: int(value) for value, name in _ITEM.findall(text)}
 
 
 class ParameterError(ScenarioError):
@@ -57,12 +78,11 @@ def named_values(variable: Any) -> dict[str, int]:
     """The item names of an enumeration-like parameter and their values (empty when it has none).
 
     The items of its declared Enumeration type, or the "1 = none, 2 = posture" values its (type's)
-    description documents (cosim.core.fmu.parameter_items, for Integer-typed modes); failing both, for the
+    description documents (`parameter_items`, for Integer-typed modes); failing both, for the
     project's three modes, modelDescription.generate.ENUMERATIONS.
     """
     if variable.type not in _INTEGER_RANGES and variable.type != "Enumeration":
         return {}
-    from cosim.core.fmu import parameter_items
     items = parameter_items(variable)
     if items:
         return items
@@ -180,7 +200,6 @@ def read_description(fmu_path: Path | str) -> Any:
     """The model description of an FMU archive, read without unpacking it; FmuError if it cannot be read."""
     from fmpy import read_model_description
 
-    from cosim.core.fmu import FmuError
     fmu_path = Path(fmu_path)
     if not fmu_path.is_file():
         from cosim.core.scenario import DEFAULT_FMU, REPO
