@@ -12,7 +12,7 @@ from typing import Any
 
 from cosim.core.scenario import DEFAULT_FMU, ScenarioError, load_scenario
 from cosim.shared.signals import Interrupted
-from cosim.studies.physiology import SCENARIO_SETS
+from cosim.studies.sets import SCENARIO_SETS
 
 EXAMPLES = """\
 examples (from the repository; from another folder give the full path of .venv/bin/python and of the files):

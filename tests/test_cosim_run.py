@@ -134,7 +134,7 @@ def test_physiological_run_records_excitations_and_acts_late(fmu_path: Path, tab
     """With the FMU's delay and dynamics, the master records `excitation.*` next to the activations; the
     posture signal stays at its initial value until t_start + delay (the initial inputs are used), and the
     activations lag the excitations."""
-    from cosim.studies.physiology import LOOP_DELAY_S, physiological_fmu_parameters
+    from cosim.studies.sets import LOOP_DELAY_S, physiological_fmu_parameters
     scenario = paper_scenario("relaxed", "2.5g", write_outputs=False, fmu_path=fmu_path, t_end=-0.1,
                               fmu_parameters=physiological_fmu_parameters())
     result = run(scenario)

@@ -45,7 +45,7 @@ def test_physiological_set_reports_the_checks_without_enforcing_them(fmu_path: P
     import json
 
     from cosim.cli import build_parser
-    from cosim.studies.physiology import LOOP_DELAY_S, physiological_fmu_parameters
+    from cosim.studies.sets import LOOP_DELAY_S, physiological_fmu_parameters
 
     assert build_parser().parse_args(["validate", "--set", "physiological"]).set == "physiological"
     table, checks, results = validate(tmp_path, workers=2, fmu_path=fmu_path, scenario_set="physiological",

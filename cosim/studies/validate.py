@@ -15,6 +15,7 @@ from cosim.core.lockstep import PEAK_EDGE, Result, figures, run, window_samples
 from cosim.core.outputs import write_atomic, write_figure, write_json
 from cosim.core.pulse import pulse_title
 from cosim.core.scenario import PAPER_PULSES, paper_scenario
+from cosim.studies.sets import scenario_overrides
 
 CONDITIONS = ("cadaver", "relaxed", "braced")
 EMG_CONDITION = "braced_emg"      # the paper's fourth: braced with constant EMG-based activations
@@ -365,8 +366,7 @@ def validate(output_root: Path | None = None, workers: int | None = None, fmu_pa
     """Run the matrix, write the table, the combined figures, validation.json and report.html.
     `test_data`: a folder of test curves `<run>.csv` drawn and rated in the report. `scenario_set`
     "physiological" runs the same six with neural delay and activation dynamics in the FMU
-    (cosim/studies/physiology.py) and reports the paper's checks without enforcing them."""
-    from cosim.studies.physiology import scenario_overrides
+    (cosim/studies/sets.py) and reports the paper's checks without enforcing them."""
     root = output_root or default_output_root(scenario_set)
     if test_data is not None:   # checked before anything runs
         from cosim.views.report import read_test_data
