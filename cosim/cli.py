@@ -135,9 +135,8 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
 
 def cmd_inputs(args: argparse.Namespace) -> int:
-    from cosim.core.outputs import write_atomic
     from cosim.core.replay import export_inputs
-    from cosim.shared.files import read_table
+    from cosim.shared.files import read_table, write_atomic
     table = export_inputs(read_table(Path(args.run)), args.input_mode, args.force_mode, start=args.start,
                           end=args.end, every=args.every)
     out = Path(args.output)

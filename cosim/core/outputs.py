@@ -29,9 +29,8 @@ from typing import Any
 
 import pandas as pd
 
+from cosim.shared.files import Writer, fsync_path, write_atomic
 from cosim.shared.signals import deferred_signals
-
-Writer = Callable[[Path], None]
 
 RUN_FILES = ("timeseries.parquet", "timeseries.csv", "summary.json", "head_path.png", "forces.png",
              "animation.mp4", "key_frames.png")   # the last two: cosim.views.animation, when a scenario asks for them
@@ -150,14 +149,6 @@ class _Lock:
 
 
 # -- the folder -----------------------------------------------------------------------------------------
-def _fsync_path(path: Path, directory: bool = False) -> None:
-    fd = os.open(path, os.O_RDONLY | (os.O_DIRECTORY if directory else 0))
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
 class ResultFolder:
     """One output folder that holds exactly one result set, replaced as a whole.
 
@@ -278,14 +269,14 @@ class ResultFolder:
             files[last](tmp / last)
             names = [*first, *extra, last]
             for name in names:
-                _fsync_path(tmp / name)
-            _fsync_path(tmp, directory=True)
+                fsync_path(tmp / name)
+            fsync_path(tmp, directory=True)
             with deferred_signals():
                 trash = self._sibling("trash")
                 if self.folder.exists():
                     os.rename(self.folder, trash)
                 os.rename(tmp, self.folder)
-                _fsync_path(self.folder.parent, directory=True)
+                fsync_path(self.folder.parent, directory=True)
                 shutil.rmtree(trash, ignore_errors=True)
         except BaseException:
             with deferred_signals():
@@ -336,22 +327,7 @@ def table_files(stem: str, df: pd.DataFrame, metadata: Mapping[str, str] | None 
     return {f"{stem}.parquet": parquet_writer(df, metadata), f"{stem}.csv": csv_writer(df)}
 
 
-# -- single files outside a result set (validation summaries) ----------------------------------------------
-def write_atomic(path: Path, writer: Writer) -> Path:
-    """One file written under a temporary name beside `path`, then renamed (mode from the umask)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}-{secrets.token_hex(4)}.tmp")
-    try:
-        writer(tmp)
-        _fsync_path(tmp)
-        with deferred_signals():
-            os.replace(tmp, path)
-    finally:
-        with deferred_signals():
-            tmp.unlink(missing_ok=True)
-    return path
-
-
+# -- single files outside a result set (validation summaries): write_atomic (cosim.shared.files) -------------
 def write_json(path: Path, data: dict[str, Any]) -> Path:
     return write_atomic(path, json_writer(data))
 

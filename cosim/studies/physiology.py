@@ -11,8 +11,8 @@ from pathlib import Path
 
 import pandas as pd
 
-from cosim.core.outputs import write_atomic
 from cosim.core.scenario import REPO
+from cosim.shared.files import write_atomic
 from cosim.studies.sets import LOOP_DELAY_S, physiological_fmu_parameters
 from cosim.studies.validate import run_matrix, summary_table
 

@@ -26,7 +26,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from cosim.core.outputs import write_atomic, write_figure
+from cosim.core.outputs import write_figure
+from cosim.shared.files import write_atomic
 from cosim.studies.configs import BaseScenario, ConfigError, bounds, check_key, load_config, unknown_keys
 
 METHODS = ("grid", "lhs", "list")

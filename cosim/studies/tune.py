@@ -57,7 +57,8 @@ import numpy as np
 import pandas as pd
 
 from cosim.core import gains
-from cosim.core.outputs import write_atomic, write_figure
+from cosim.core.outputs import write_figure
+from cosim.shared.files import write_atomic
 from cosim.studies.configs import FMU_PREFIX, BaseScenario, ConfigError, bounds, load_config, number, unknown_keys
 from cosim.studies.objective import Curve, Penalty, evaluate_run, load_curve, load_penalty
 

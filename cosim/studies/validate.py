@@ -12,9 +12,10 @@ import numpy as np
 import pandas as pd
 
 from cosim.core.lockstep import PEAK_EDGE, Result, figures, run, window_samples
-from cosim.core.outputs import write_atomic, write_figure, write_json
+from cosim.core.outputs import write_figure, write_json
 from cosim.core.pulse import pulse_title
 from cosim.core.scenario import PAPER_PULSES, paper_scenario
+from cosim.shared.files import write_atomic
 from cosim.studies.sets import scenario_overrides
 
 CONDITIONS = ("cadaver", "relaxed", "braced")
@@ -416,8 +417,14 @@ def write_validation_report(root: Path, table: pd.DataFrame, checks: list[Check]
             key_frames_png=strip.read_bytes() if strip and strip.is_file() else None, test=tests.get(names[key])))
     views = [report.CheckView(c.name, c.passed, c.detail, c.enforced, c.margin_text()) for c in checks]
     return report.write_report(root / "report.html", "Validation: the paper's sled runs", table, views, runs,
-                               report.rate_test_channels(runs),
+                               report.rate_test_channels(runs, _iso18571_scores),
                                {"output folder": str(root), "test data": str(test_data) if test_data else "none"})
+
+
+def _iso18571_scores(*curves: np.ndarray) -> dict[str, Any]:
+    """The report's rating of a test channel (handed to the views as a callback: they do not import ratings)."""
+    from cosim.rating.curves import rate_curves
+    return rate_curves(*curves).as_dict()
 
 
 def _pulse_duration(scenario: Any) -> float:

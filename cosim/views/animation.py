@@ -356,7 +356,7 @@ def write_animation(path: Path, frames: Sequence[np.ndarray], fps: float) -> Pat
     imageio-ffmpeg wheel ships; written under a temporary name, then renamed."""
     import imageio_ffmpeg
 
-    from cosim.core.outputs import write_atomic
+    from cosim.shared.files import write_atomic
     height, width = frames[0].shape[:2]
 
     def encode(tmp: Path) -> None:
@@ -401,5 +401,5 @@ def key_frame_strip(states: Sequence[SceneState], scene: dict, times: Sequence[f
 def write_png(path: Path, picture: np.ndarray) -> Path:
     from PIL import Image
 
-    from cosim.core.outputs import write_atomic
+    from cosim.shared.files import write_atomic
     return write_atomic(path, lambda tmp: Image.fromarray(picture).save(tmp, format="PNG", optimize=True))

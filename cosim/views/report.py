@@ -11,7 +11,7 @@ import base64
 import datetime as dt
 import html
 import io
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from cosim.core.outputs import write_atomic
+from cosim.shared.files import write_atomic
 from cosim.views import plots
 
 TEST_TIME_COLUMN = "time"
@@ -75,9 +75,13 @@ def read_test_data(folder: Path, run_names: Sequence[str]) -> dict[str, pd.DataF
     return data
 
 
-def rate_test_channels(runs: Sequence[RunView]) -> list[ChannelScore]:
-    """ISO/TS 18571 of every channel a run's test curves share with its time series."""
-    from cosim.rating.curves import rate_curves
+CurveRating = Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], Mapping[str, Any]]
+"""(time, signal, reference time, reference signal) -> the scores by name; ValueError if they cannot be rated."""
+
+
+def rate_test_channels(runs: Sequence[RunView], rate: CurveRating) -> list[ChannelScore]:
+    """`rate` (ISO/TS 18571, the caller's: the views do not import the ratings) of every channel a run's test
+    curves share with its time series."""
     scores = []
     for r in runs:
         if r.test is None:
@@ -87,9 +91,8 @@ def rate_test_channels(runs: Sequence[RunView]) -> list[ChannelScore]:
                 continue
             score = ChannelScore(r.name, channel)
             try:
-                rating = rate_curves(r.timeseries["time"].to_numpy(float), r.timeseries[channel].to_numpy(float),
-                                     r.test[TEST_TIME_COLUMN].to_numpy(float), r.test[channel].to_numpy(float))
-                score.scores = rating.as_dict()
+                score.scores = dict(rate(r.timeseries["time"].to_numpy(float), r.timeseries[channel].to_numpy(float),
+                                         r.test[TEST_TIME_COLUMN].to_numpy(float), r.test[channel].to_numpy(float)))
             except ValueError as exc:
                 score.error = str(exc)
             scores.append(score)
