@@ -54,7 +54,7 @@ def generation_time() -> str:
 # and Ecos ignore FMI 2.0 Enumeration variables; the item names and values are in the description of the
 # declared type, "<value> = <name>: <meaning>" separated by "; ", and in the variable's own description
 # (docs/design.md), so that a master maps names to values from the model description
-# (cosim.fmu.parameter_items).
+# (cosim.core.parameters.parameter_items).
 ENUMERATIONS = {
     "ControlMode": [
         ("none", 1, "no control, all activations 0 (cadaver)"),
@@ -77,7 +77,7 @@ ENUMERATIONS = {
 
 # Physiology beyond the paper (docs/design.md, "Neural delay and activation dynamics").
 # Delays default to 0 (the paper's controller acts instantly); literature values are in the
-# `physiological` scenario set (cosim/physiology.py), not in the defaults.
+# `physiological` scenario set (cosim/studies/sets.py), not in the defaults.
 DELAY_BUFFER_LENGTH = 4096
 # Activation and deactivation time constants: 10 ms and 40 ms, Thelen DG (2003) Adjustment of muscle
 # mechanics model parameters to simulate dynamic contractions in older adults. J Biomech Eng 125:70-77.
