@@ -556,7 +556,7 @@ def _relative_rotvec(M, chart, out):
     of the trace and the diagonal) takes the sign that keeps it in the hemisphere of `chart` (4: the unit
     quaternion of the last call, updated), so that r = 2 atan2(|v|, w) v / |v| turns continuously through
     |r| = pi instead of flipping to -r. With chart = identity (w >= 0) it is the FMU's definition
-    (reference.kinematics), which every rotation below pi keeps."""
+    (modelDescription.kinematics), which every rotation below pi keeps."""
     tr = M[0, 0] + M[1, 1] + M[2, 2]
     if tr >= M[0, 0] and tr >= M[1, 1] and tr >= M[2, 2]:
         w = 1.0 + tr
@@ -610,7 +610,7 @@ def _apply_inverse_jacobian(r, v, transpose, out):
 def segment_readouts(P, R, pivot, seg_body, seg_offset, node_spacing, jprox, jdist, rot_joint, rot_axis, rot_sign,
                      origins, nodes, theta, work, chart):
     """Segment origins (17, 3) and nodes (17, 3, 3) from the bodies' state, and the rotations theta (36) by the
-    FMU's definition (reference.kinematics): rotation vector of R_rel = R_prox^T R_dist (from its quaternion,
+    FMU's definition (modelDescription.kinematics): rotation vector of R_rel = R_prox^T R_dist (from its quaternion,
     2 atan2(|v|, |w|) sign(w) v / |v|), component axis_j times sign_j.
 
     seg_body (17): the body of each segment (0 = base); a segment's origin is seg_offset[s] (body frame) from

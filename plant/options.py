@@ -7,9 +7,9 @@ import math
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
+from modelDescription.body import NECK_MASS
 from modelDescription.tables import default_tables
 
-from .body import NECK_MASS
 from .environment import TISSUE_UNLOADED_STIFFNESS_RATIO
 from .geometry import SEAT_BACK_RECLINE, SEAT_PAN_ANGLE
 from .muscles import TAU_ACT, TAU_DEACT
@@ -105,7 +105,8 @@ class PlantOptions:
 
     substep: float = 0.00025                # s, pybullet fixed time step: four per 1 ms master step, where every
                                             # figure the project reports changes by at most 2 % at half of it
-                                            # (python -m bench.convergence; at 1 ms the braced 2.5 G head moved 11 %)
+                                            # (cosim.studies.bench.convergence; at 1 ms the braced 2.5 G head
+                                            # moved 11 %)
     solver_iterations: int = 30
     gui: bool = False
     compiled_step: bool = True              # the substep in one compiled call through pybullet's C API (plant/

@@ -63,12 +63,12 @@ class ReadoutMixin:
         """(17, 3, 3) node coordinates (body, node k, xyz), sled frame: node 1 at the segment origin (proximal
         joint centre; pelvis: mid-hip), nodes 2 and 3 0.1 m along the segment's X (anterior) and Y (superior).
         Computed once per state (with the joint angles) from the substep's own kinematics."""
-        # = reference.kinematics.nodes_from_frames(origins, frames, NODE_SPACING) (to rounding, tested)
+        # = modelDescription.kinematics.nodes_from_frames(origins, frames, NODE_SPACING) (to rounding, tested)
         return self._readout_state().nodes.copy()
 
 
     def joint_angles(self) -> np.ndarray:
-        """The 36 rotations (rad) by the paper's definition (reference.kinematics, the FMU's): rotation vector of
+        """The 36 rotations (rad) by the paper's definition (modelDescription.kinematics, the FMU's): rotation vector of
         R_rel = R_prox^T R_dist in the proximal frame, rotation j = sign_j * component axis_j, from the segment
         frames the nodes are built from (plant/kernels.py segment_readouts). Equal to
         joint_angles_from_nodes(nodes()) to rounding (tests/test_plant.py)."""
@@ -90,7 +90,7 @@ class ReadoutMixin:
 
     def box_forces(self) -> np.ndarray:
         """(4,) resultant box forces (N), Eq. A1/A2 from the deformations, by the FMU's definition
-        (reference.kinematics.box_resultant_forces)."""
+        (modelDescription.kinematics.box_resultant_forces)."""
         # = box_resultant_forces(d, E, A, l) bit for bit (tests/test_plant.py), with the stiffnesses precomputed
         f = self.box_k * self.box_deformations()
         return np.sqrt((f * f).sum(axis=1))

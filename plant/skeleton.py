@@ -8,7 +8,7 @@ the 16 anatomical joints of joints.csv are one pivot; the neck (thorax -> head) 
 (thorax -> neck link) and the upper cervical (neck link -> head), and so is the trunk (pelvis -> thorax):
 the lumbar (pelvis -> abdomen) and the thoracic (abdomen -> thorax) pivot. The 36 controlled rotations stay
 those of joints.csv, measured between the body parts they name (the composite rotation of a two-pivot joint,
-as reference.kinematics computes it from the nodes).
+as modelDescription.kinematics computes it from the nodes).
 
 Extended rotation space (48 columns): the 36 controlled rotations, then the 3 rotations of each pivot of the
 two-pivot joints (neck_lower, neck_upper, trunk_lumbar, trunk_thoracic; joint_properties.csv axis and sign).
@@ -33,9 +33,9 @@ from pathlib import Path
 import numpy as np
 import pybullet as pb
 
-from reference.kinematics import rotation_matrix
+from modelDescription.body import build_segments
+from modelDescription.kinematics import rotation_matrix
 
-from .body import build_segments
 from .muscles import MuscleModel, moment_arms
 from .options import FOOT_PLATE_ANGLE_RANGE, PlantOptionError, PlantOptions, read_joint_properties
 from .rotations import chart_rotvec, inverse_left_jacobian, matrix_to_quat, quat_to_intrinsic_euler, rotvec_to_quat
@@ -620,7 +620,7 @@ class SkeletonMixin:
 
     def _joint_kinematics(self, q: np.ndarray, qd: np.ndarray):
         """Rotation-space angles theta (36) and rates omega (36), and the map G of the 36 rotations (the
-        `axes` argument of `_torque_to_dof`): the quantity reference.kinematics computes from the nodes, here
+        `axes` argument of `_torque_to_dof`): the quantity modelDescription.kinematics computes from the nodes, here
         from the DOFs, computed straightforwardly (`_extended_reference`)."""
         theta, omega, G = self._extended_reference(q, qd)
         n = self._n_rot if hasattr(self, "_n_rot") else len(self.rotation_names)

@@ -10,10 +10,10 @@ import numpy as np
 import pybullet as pb
 import pytest
 
+from modelDescription.kinematics import joint_angles_from_nodes
 from modelDescription.tables import default_tables
 from plant import Occupant, PlantOptions, Pulse
 from plant.skeleton import PIVOT_TORQUE_SHARE, pivot_compliance_shares, read_spine_muscles, read_spine_pivots
-from reference.kinematics import joint_angles_from_nodes
 
 TABLES = default_tables()
 NAMES = TABLES.joint_names
@@ -54,7 +54,7 @@ def test_neck_and_trunk_are_two_pivots_each_and_the_controlled_rotations_stay_th
 
 def test_controlled_angles_of_a_bent_spine_follow_the_fmu_definition_from_the_nodes(braced):
     """Bend every neck and trunk pivot in 3-D (and the arms): the plant's own angles of the 36 rotations (the
-    composite of the pivots, as the muscles see them) equal the node-based definition of reference.kinematics."""
+    composite of the pivots, as the muscles see them) equal the node-based definition of modelDescription.kinematics."""
     occ = braced
     rng = np.random.default_rng(3)
     q0, _, _ = occ._dof_state()
@@ -218,7 +218,7 @@ def test_a_pivot_stops_at_its_pmhs_range_under_a_large_moment():
 
 
 def test_the_spine_assumptions_are_options_for_the_sensitivity_study():
-    """The thoracic pivot's assumed range and the neck link's mass are plant options (bench.sensitivity varies
+    """The thoracic pivot's assumed range and the neck link's mass are plant options (cosim.studies.bench.sensitivity varies
     them by +-50 %): the range scales, the neck link's mass comes out of the head's (total mass unchanged)."""
     base, varied = occupant(), occupant(thoracic_range_scale=1.5, neck_link_mass=1.5)
     try:
