@@ -344,10 +344,10 @@ class CompiledStep:
 
 
 # numba's cache of this module's functions, dropped when the code they compile in changed (plant/numba_cache.py):
-# the kernels, the C API intrinsics and constants, the retractor threshold, and what the kernels compile in
-from . import contacts, environment, libm, muscles, stops  # noqa: E402
+# the kernels and every module they compile in, the C API intrinsics and constants, the retractor threshold
+from . import environment  # noqa: E402
 from .numba_cache import drop_if_stale  # noqa: E402
 
-DEPENDENCIES = [kernels.__file__, capi.__file__, environment.__file__, muscles.__file__, contacts.__file__, stops.__file__,
-                libm.__file__]
+DEPENDENCIES = [kernels.__file__, capi.__file__, environment.__file__,
+                *(m.__file__ for m in kernels.KERNEL_MODULES)]
 drop_if_stale(__file__, DEPENDENCIES, [substeps])

@@ -25,19 +25,10 @@ import numpy as np
 
 from modelDescription.tables import Tables
 
-# Thelen 2003 constants
-GAMMA = 0.45
-K_PE = 4.0
-EPS0 = 0.6
-A_F = 0.25
-F_LEN = 1.4
-V_MAX_PER_LOPT = 10.0     # optimal fibre lengths per second
-PE_LINEAR_FROM = 1.8      # ours: f_PE continued linearly beyond this normalised length
-TAU_ACT = 0.010
-TAU_DEACT = 0.040
+from .muscle_constants import (A_F, C_ECC, EPS0, F_LEN, GAMMA, K_PE, PE_DEN, PE_LINEAR_FROM, TAU_ACT,  # noqa: F401
+                               TAU_DEACT, V_MAX_PER_LOPT)
+from .muscle_kernel import muscle_torques
 
-_C_ECC = (2.0 + 2.0 / A_F) / (F_LEN - 1.0)
-_PE_DEN = np.expm1(K_PE)
 
 
 def moment_arms(tables: Tables) -> np.ndarray:
@@ -58,8 +49,8 @@ def f_passive(lt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     x = np.minimum(lt, PE_LINEAR_FROM) - 1.0
     pos = x > 0.0
     e = np.exp(K_PE * x / EPS0)
-    f = np.where(pos, (e - 1.0) / _PE_DEN, 0.0)
-    df = np.where(pos, K_PE / EPS0 * e / _PE_DEN, 0.0)
+    f = np.where(pos, (e - 1.0) / PE_DEN, 0.0)
+    df = np.where(pos, K_PE / EPS0 * e / PE_DEN, 0.0)
     beyond = lt > PE_LINEAR_FROM
     f = np.where(beyond, f + df * (lt - PE_LINEAR_FROM), f)
     return f, df
@@ -70,7 +61,7 @@ def passive_energy_density(lt: np.ndarray) -> np.ndarray:
     x = np.minimum(lt, PE_LINEAR_FROM) - 1.0
     pos = x > 0.0
     c = K_PE / EPS0
-    e_int = np.where(pos, ((np.exp(c * x) - 1.0) / c - x) / _PE_DEN, 0.0)
+    e_int = np.where(pos, ((np.exp(c * x) - 1.0) / c - x) / PE_DEN, 0.0)
     beyond = np.maximum(lt - PE_LINEAR_FROM, 0.0)
     f_end, df_end = f_passive(np.full_like(lt, PE_LINEAR_FROM))
     return e_int + f_end * beyond + 0.5 * df_end * beyond ** 2
@@ -84,9 +75,9 @@ def f_velocity(vt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     fc = (1.0 + vc) / den_c
     dfc = np.where(vt > -1.0, (1.0 + 1.0 / A_F) / (den_c * den_c), 0.0)
     ve = np.maximum(vt, 0.0)
-    den_e = 1.0 + _C_ECC * ve
-    fe = (1.0 + _C_ECC * ve * F_LEN) / den_e
-    dfe = _C_ECC * (F_LEN - 1.0) / (den_e * den_e)
+    den_e = 1.0 + C_ECC * ve
+    fe = (1.0 + C_ECC * ve * F_LEN) / den_e
+    dfe = C_ECC * (F_LEN - 1.0) / (den_e * den_e)
     return np.where(conc, fc, fe), np.where(conc, dfc, dfe)
 
 
@@ -111,14 +102,13 @@ class MuscleModel:
         self._inv_lopt = 1.0 / self.l_opt
         self.theta0 = np.asarray(theta0, dtype=np.float64).copy()
         # the moment arms as a sparse table by rotation (CSC: each column's muscles in muscle order): a muscle
-        # spans a few of the 36 rotations (plant/kernels.py muscle_torques); unsigned indices, so that the
+        # spans a few of the 36 rotations (plant/muscle_kernel.py muscle_torques); unsigned indices, so that the
         # compiled loops over them carry no negative-index wraparound code
         cols, rows = np.nonzero(self.arms.T)
         self._csc = (np.searchsorted(cols, np.arange(self.arms.shape[1] + 1)).astype(np.uint64),
                      rows.astype(np.uint64), np.ascontiguousarray(self.arms[rows, cols]))
         self._out = tuple(np.zeros(self.arms.shape[1]) for _ in range(3))
         self._work = np.zeros((5, self.n))               # the kernel's scratch
-        from .kernels import muscle_torques
         self._kernel = muscle_torques
 
     @property
@@ -149,18 +139,18 @@ class MuscleModel:
         d = self._inv_lopt * (self.arms @ (self.theta0 - theta))        # l~ - 1
         vt = (self.arms @ omega) * (-self._inv_vmax)                      # v / v_max (lengthening > 0)
         fl = np.exp(d * d * (-1.0 / GAMMA))
-        fpe = np.maximum(np.exp(np.minimum(d, PE_LINEAR_FROM - 1.0) * (K_PE / EPS0)) - 1.0, 0.0) * (1.0 / _PE_DEN)
+        fpe = np.maximum(np.exp(np.minimum(d, PE_LINEAR_FROM - 1.0) * (K_PE / EPS0)) - 1.0, 0.0) * (1.0 / PE_DEN)
         if d.max() > PE_LINEAR_FROM - 1.0:          # linear continuation (rare)
-            slope = K_PE / EPS0 * np.exp(K_PE * (PE_LINEAR_FROM - 1.0) / EPS0) / _PE_DEN
+            slope = K_PE / EPS0 * np.exp(K_PE * (PE_LINEAR_FROM - 1.0) / EPS0) / PE_DEN
             fpe = fpe + slope * np.maximum(d - (PE_LINEAR_FROM - 1.0), 0.0)
         conc = vt <= 0.0
         vc = np.maximum(vt, -1.0)
         den_c = 1.0 - vc * (1.0 / A_F)
         ve = np.maximum(vt, 0.0)
-        den_e = 1.0 + _C_ECC * ve
-        fv = np.where(conc, (1.0 + vc) / den_c, (1.0 + (_C_ECC * F_LEN) * ve) / den_e)
+        den_e = 1.0 + C_ECC * ve
+        fv = np.where(conc, (1.0 + vc) / den_c, (1.0 + (C_ECC * F_LEN) * ve) / den_e)
         dfv = np.where(conc, np.where(vt > -1.0, (1.0 + 1.0 / A_F) / (den_c * den_c), 0.0),
-                       (_C_ECC * (F_LEN - 1.0)) / (den_e * den_e))
+                       (C_ECC * (F_LEN - 1.0)) / (den_e * den_e))
         active = self._a_fmax * fl
         passive = self.f_max * fpe
         F_static = active + passive
@@ -170,7 +160,7 @@ class MuscleModel:
 
     def substep_torques(self, a: np.ndarray, theta: np.ndarray, omega: np.ndarray):
         """`joint_torques` in one compiled call over the sparse moment arms (the per-substep path; equal to
-        rounding, tested; plant/kernels.py muscle_torques). The three results are buffers, overwritten by the
+        rounding, tested; plant/muscle_kernel.py muscle_torques). The three results are buffers, overwritten by the
         next call."""
         tau, tau_static, damping = self._out
         self._kernel(np.asarray(a, dtype=np.float64), self.f_max, self.v_max, self._inv_lopt, self.theta0, theta,

@@ -12,7 +12,7 @@ from modelDescription.tables import default_tables
 
 from .environment import TISSUE_UNLOADED_STIFFNESS_RATIO
 from .geometry import SEAT_BACK_RECLINE, SEAT_PAN_ANGLE
-from .muscles import TAU_ACT, TAU_DEACT
+from .muscle_constants import TAU_ACT, TAU_DEACT
 from .pulse import STANDARD_GRAVITY
 
 JOINT_PROPERTIES_CSV = Path(__file__).resolve().parent / "joint_properties.csv"

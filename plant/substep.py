@@ -87,7 +87,7 @@ class SubstepMixin:
         self._seg_offset[0] = -np.asarray(self.pelvis_com, float)
         self._fk_work = np.zeros((kernels.FK_WORK_ROWS, 3))
         self._readout_work = kernels.readout_work(len(amap.proximal))
-        # each anatomical joint's continuous chart of its rotation vector (kernels._relative_rotvec): the
+        # each anatomical joint's continuous chart of its rotation vector (kernel_geometry.chart_rotvec): the
         # unit quaternion of the last read-out, identity to start with (the principal branch, |r| < pi)
         self._joint_chart = identity_charts(len(amap.proximal))
         self._readout_const = (self._seg_body, self._seg_offset, float(NODE_SPACING),
@@ -329,7 +329,7 @@ class SubstepMixin:
             self._reset_charts()
 
     def _reset_charts(self) -> None:
-        """Every continuous chart of a rotation vector back to the identity (kernels._relative_rotvec)."""
+        """Every continuous chart of a rotation vector back to the identity (kernel_geometry.chart_rotvec)."""
         for chart in (self._joint_chart, getattr(self, "_pair_chart", None), getattr(self, "_row_chart", None),
                       getattr(self, "_reference_chart", None)):
             if chart is not None:

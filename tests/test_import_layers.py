@@ -20,16 +20,6 @@ REPO = Path(__file__).resolve().parents[1]
 CONFIG = tomllib.loads((REPO / "pyproject.toml").read_text(encoding="utf-8"))["tool"]["importlinter"]
 ROOT_PACKAGES = tuple(CONFIG["root_packages"])
 
-# Import circles known and left to their owners, each with why. An entry here is a failure that is expected:
-# the strict xfail below turns into a failure once the circle is gone, and then the entry is due to go.
-KNOWN_CIRCLES = {
-    # The plant's muscle constants go one way (plant.kernels imports them from plant.muscles) and the
-    # compiled muscle torques the other (plant.muscles calls plant.kernels.muscle_torques); cut it by moving
-    # the constants to a module of their own, below both.
-    frozenset({"plant.kernels", "plant.muscles"}),
-}
-
-
 def module_files() -> dict[str, Path]:
     """Dotted name -> source file of every module of the root packages (a package is its __init__)."""
     modules = {}
@@ -167,16 +157,8 @@ def test_every_module_is_in_a_layer() -> None:
     assert not unplaced, "modules outside every layer: " + "; ".join(unplaced)
 
 
-def test_no_import_circle_but_the_known_ones() -> None:
+def test_no_import_circle() -> None:
     graph = import_graph()
     assert graph["cosim.cli"], "the import walk found no import at all"   # the walk itself works
-    new = [c for c in import_circles(graph) if c not in KNOWN_CIRCLES]
-    assert not new, "import circles: " + "; ".join(_path_through(graph, c) for c in new)
-
-
-@pytest.mark.xfail(strict=True, reason="known circle plant.kernels <-> plant.muscles (KNOWN_CIRCLES): "
-                                       "once it is cut, this passes, and the entry and this mark are due to go")
-@pytest.mark.parametrize("circle", sorted(KNOWN_CIRCLES, key=sorted), ids=lambda c: " <-> ".join(sorted(c)))
-def test_known_circle_is_gone(circle: frozenset[str]) -> None:
-    graph = import_graph()
-    assert circle not in import_circles(graph), _path_through(graph, circle)
+    circles = import_circles(graph)
+    assert not circles, "import circles: " + "; ".join(_path_through(graph, c) for c in circles)

@@ -53,40 +53,13 @@ def run_chunk(plant, L, n0, n1):
     nodes = plant.nodes
     n_row = row_out.shape[0]
     fn, ts = plant.fn, plant.timespec
+    rec = L.rec
     for n in range(n0, n1):
         t = t_start + n * h
         start = compiled.now(fn[F_CLOCK], ts)
         # ---- the plant's columns of row n (cosim/core/lockstep.py _record_plant) and the FMU's sample
-        compiled.kernels.readout_row(*plant.row)
-        rec = L.rec
-        rec[n, 0] = t
-        for i in range(n_row):
-            rec[n, c_row + i] = row_out[i]
-            L.sample[i] = row_out[i]
-        if L.layout[10] == 0:
-            rec[n, c_energy] = math.nan
-        else:                               # the cadaver runs (validate's energy check): Occupant.energy
-            compiled.kernels.mechanical_energy(*plant.energy)
-            rec[n, c_energy] = plant.energy_out[0]
-        worst = 0.0
-        bad = False
-        k = 0
-        for s in range(nodes.shape[0]):
-            for j in range(nodes.shape[1]):
-                d2 = 0.0
-                for c in range(3):
-                    x = nodes[s, j, c]
-                    L.sample[n_row + 3 * k + c] = x
-                    if c_node >= 0:
-                        rec[n, c_node + 3 * k + c] = x
-                    dx = x - L.prev_nodes[k, c]
-                    d2 += dx * dx
-                    L.prev_nodes[k, c] = x
-                if not math.isfinite(d2):
-                    bad = True
-                elif d2 > worst:
-                    worst = d2
-                k += 1
+        _record_plant_row(plant, L, n, t, row_out, n_row, c_row, c_energy)
+        worst, bad = _sample_nodes(L, nodes, n, n_row, c_node)
         L.rows[0] = n + 1
         speed = math.sqrt(worst) / h
         L.result[0], L.result[1] = n, speed
@@ -100,23 +73,9 @@ def run_chunk(plant, L, n0, n1):
         # ---- the FMU (cosim/core/fmu.py ControllerFmu.set_inputs, do_step, get_outputs)
         start = compiled.now(fn[F_CLOCK], ts)
         if with_fmu:
-            for i in range(L.in_values.shape[0]):
-                L.in_values[i] = L.sample[L.input_src[i]]
-            c_ptr = L.fmu_ptr[0]
-            status = call_int(L.fmu_fn[0], (c_ptr, L.in_vr.ctypes.data, np.int64(L.in_vr.shape[0]),
-                                            L.in_values.ctypes.data))
-            if status > 1:
-                L.result[2] = status
-                return FMU_SET
-            status = call_int(L.fmu_fn[1], (c_ptr, t, h, np.int32(1)))
-            if status > 1:
-                L.result[2] = status
-                return FMU_STEP
-            status = call_int(L.fmu_fn[2], (c_ptr, L.out_vr.ctypes.data, np.int64(L.out_vr.shape[0]),
-                                            L.out_values.ctypes.data))
-            if status > 1:
-                L.result[2] = status
-                return FMU_GET
+            code = _fmu_step(L, t, h)
+            if code != CHUNK_DONE:
+                return code
             out = L.out_values
         else:
             out = L.constant
@@ -132,6 +91,73 @@ def run_chunk(plant, L, n0, n1):
             L.result[2] = code
             return PLANT_ERROR
     L.result[0] = n1
+    return CHUNK_DONE
+
+
+@njit(cache=True, inline="always", error_model="numpy", _nrt=False)
+def _record_plant_row(plant, L, n, t, row_out, n_row, c_row, c_energy):
+    """Row n's time and plant columns (the read-out row, and in the cadaver runs the energy), and the FMU's
+    sample."""
+    compiled.kernels.readout_row(*plant.row)
+    rec = L.rec
+    rec[n, 0] = t
+    for i in range(n_row):
+        rec[n, c_row + i] = row_out[i]
+        L.sample[i] = row_out[i]
+    if L.layout[10] == 0:
+        rec[n, c_energy] = math.nan
+    else:                               # the cadaver runs (validate's energy check): Occupant.energy
+        compiled.kernels.mechanical_energy(*plant.energy)
+        rec[n, c_energy] = plant.energy_out[0]
+
+
+@njit(cache=True, inline="always", error_model="numpy", _nrt=False)
+def _sample_nodes(L, nodes, n, n_row, c_node):
+    """The nodes into the FMU's sample (and the row, when recorded); their largest squared step since the last
+    sample, and whether any is not finite."""
+    worst = 0.0
+    bad = False
+    k = 0
+    for s in range(nodes.shape[0]):
+        for j in range(nodes.shape[1]):
+            d2 = 0.0
+            for c in range(3):
+                x = nodes[s, j, c]
+                L.sample[n_row + 3 * k + c] = x
+                if c_node >= 0:
+                    L.rec[n, c_node + 3 * k + c] = x
+                dx = x - L.prev_nodes[k, c]
+                d2 += dx * dx
+                L.prev_nodes[k, c] = x
+            if not math.isfinite(d2):
+                bad = True
+            elif d2 > worst:
+                worst = d2
+            k += 1
+    return worst, bad
+
+
+@njit(cache=True, inline="always", error_model="numpy", _nrt=False)
+def _fmu_step(L, t, h):
+    """The FMU's step (cosim/core/fmu.py ControllerFmu.set_inputs, do_step, get_outputs): CHUNK_DONE, or the
+    code of the call that failed (its status in L.result[2])."""
+    for i in range(L.in_values.shape[0]):
+        L.in_values[i] = L.sample[L.input_src[i]]
+    c_ptr = L.fmu_ptr[0]
+    status = call_int(L.fmu_fn[0], (c_ptr, L.in_vr.ctypes.data, np.int64(L.in_vr.shape[0]),
+                                    L.in_values.ctypes.data))
+    if status > 1:
+        L.result[2] = status
+        return FMU_SET
+    status = call_int(L.fmu_fn[1], (c_ptr, t, h, np.int32(1)))
+    if status > 1:
+        L.result[2] = status
+        return FMU_STEP
+    status = call_int(L.fmu_fn[2], (c_ptr, L.out_vr.ctypes.data, np.int64(L.out_vr.shape[0]),
+                                    L.out_values.ctypes.data))
+    if status > 1:
+        L.result[2] = status
+        return FMU_GET
     return CHUNK_DONE
 
 

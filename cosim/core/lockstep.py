@@ -250,34 +250,13 @@ def _lockstep(scenario: Scenario, tables: Tables, fmu: ControllerFmu | None, occ
 
     n_steps, h = scenario.n_steps, scenario.step
     n_muscles = tables.n_muscles
-    from plant import REGION_NAMES
-    belt0, seat0, surf0 = occupant.belt_forces(), occupant.seat_forces(), occupant.surface_forces()
-    rec = progress.recorder = _Recorder(n_steps + 1, {
-        "time": ["time"],
-        "head": ["head.x", "head.y", "head.z"],
-        "angle": [f"angle.{j}" for j in tables.joint_names],
-        "force": [f"force.{h_}" for h_ in tables.force_names],
-        "box": tables.box_input_names(),
-        "belt": [f"belt.{k}" for k in belt0],
-        "seat": [f"seat.{k}" for k in seat0],
-        "surface": [f"surface.{k}" for k in surf0],
-        "grip": ["grip.hand_r", "grip.hand_l"],
-        "region": [f"region.{r}.{c}" for r in REGION_NAMES for c in "xyz"],
-        "head_rotation": ["head.rotation"],
-        "energy": ["energy"],
-        "activation": outputs[:n_muscles],
-        "signals": outputs[n_muscles:],
-        "node": tables.node_input_names() if scenario.record_nodes else [],
-    })
-    plant_columns = rec.slices["head_rotation"].stop - rec.slices["head"].start
-    if len(occupant.readout_vector()) != plant_columns:
-        raise RuntimeError(f"plant read-outs: {len(occupant.readout_vector())} values for {plant_columns} columns")
+    rec = progress.recorder = _recorder(scenario, tables, occupant, outputs)
     error: str | None = None
     pictures = progress.pictures = _pictures(scenario, occupant)
     with_energy = scenario.plant_condition == "cadaver"    # for validate's energy check (one compiled call a step)
     previous_nodes = occupant.nodes().copy()
     clock = wallclock.perf_counter
-    fmu_time = readout_time = 0.0          # the loop's parts, for the summary's loop_breakdown_s
+    loop_times = [0.0, 0.0]                # the loop's FMU and read-out time, for the summary's loop_breakdown_s
     plant_timers = getattr(occupant, "timers", {})
     timers_before = dict(plant_timers)     # (the reads above, before the loop, are not the loop's)
     if getattr(occupant, "_compiled", None) is not None:
@@ -300,44 +279,11 @@ def _lockstep(scenario: Scenario, tables: Tables, fmu: ControllerFmu | None, occ
         # buffers above are set-up, once per run like the plant's construction (summary loop_setup_time_s)
         loop_start = clock()
         timers_before = dict(plant_timers)
-        if not isinstance(loop, str):
+        if isinstance(loop, str):
+            _python_loop(scenario, fmu, occupant, rec, pictures, with_energy, previous_nodes, constant, n_muscles, bar,
+                         loop_times)
+        else:
             _run_compiled(scenario, occupant, fmu, loop, bar)
-        for n in range(n_steps + 1 if isinstance(loop, str) else 0):
-            if (interrupt := pending_interrupt()) is not None:  # one raised where Python drops it (a C callback)
-                raise interrupt
-            if n == n_steps // 2:
-                pause_point("steps")
-            t = scenario.t_start + n * h
-            start, read_before = clock(), plant_timers.get("state", 0.0)
-            state = _sample(occupant)
-            nodes = state["nodes"]
-            _record_plant(rec, n, t, occupant, state, with_energy)
-            readout_time += clock() - start - (plant_timers.get("state", 0.0) - read_before)   # (the plant's read)
-            if pictures is not None:
-                pictures.offer(t, h, occupant)
-            step_vectors = nodes - previous_nodes
-            speed = math.sqrt(float((step_vectors * step_vectors).sum(axis=-1).max())) / h
-            if not math.isfinite(speed):  # NaN anywhere in the nodes, also at n = 0 (NaN - NaN)
-                raise PlantDiverged.nan(t)
-            if speed > scenario.max_speed:
-                raise PlantDiverged.too_fast(t, speed, scenario.max_speed)
-            previous_nodes = nodes.copy()
-            if n == n_steps:
-                break
-            start = clock()
-            if fmu is None:
-                out = constant
-            else:
-                _fmu_inputs(scenario, state, out=fmu.inputs)
-                fmu.set_inputs()
-                out = fmu.do_step(t, h)
-            fmu_time += clock() - start
-            activations = out[:n_muscles].copy()
-            rec.put(n, "activation", activations)
-            rec.put(n, "signals", out[n_muscles:])
-            occupant.step(activations, h)
-            if n % 20 == 0:
-                bar.update(20)
     except (FmuError, PlantDiverged) as exc:
         error = str(exc)
     except Exception as exc:  # a plant failure must not lose the rows recorded so far
@@ -350,18 +296,100 @@ def _lockstep(scenario: Scenario, tables: Tables, fmu: ControllerFmu | None, occ
         progress.loop_time = loop_end - loop_start
         progress.setup_time = loop_start - setup_start
         if loop is not None and not isinstance(loop, str):
-            fmu_time, readout_time = float(loop.timers[0]), float(loop.timers[1])
+            loop_times = [float(loop.timers[0]), float(loop.timers[1])]
     result = _result(scenario, rec.frame(), error, wall_start, progress)
-    # pybullet's own stepSimulation inside that loop (timed by the plant): the physics that cannot be avoided
-    sim_time = float(getattr(occupant, "step_simulation_time", float("nan")))
-    result.summary["step_simulation_time_s"] = round(sim_time, 4)
-    result.summary["plant_step_path"] = getattr(occupant, "step_path", None)   # compiled, or python: why
-    result.summary["master_loop_path"] = loop_path                               # likewise
-    result.summary["loop_to_step_simulation"] = round(progress.loop_time / sim_time, 3) if sim_time > 0 else None
-    in_loop = {k: v - timers_before.get(k, 0.0) for k, v in plant_timers.items()}
-    result.summary["loop_breakdown_s"] = loop_breakdown(progress.loop_time, sim_time, in_loop, fmu_time,
-                                                        readout_time)
+    _add_loop_timing(result.summary, occupant, progress, loop_path, timers_before, *loop_times)
     return result
+
+
+def _recorder(scenario: Scenario, tables: Tables, occupant: Any, outputs: list[str]) -> _Recorder:
+    """The run's recorder: one row per communication point, the columns in groups (the plant's read-out row,
+    `Occupant.readout_vector`, from head to head_rotation, checked against the plant)."""
+    from plant import REGION_NAMES
+    n_muscles = tables.n_muscles
+    belt0, seat0, surf0 = occupant.belt_forces(), occupant.seat_forces(), occupant.surface_forces()
+    rec = _Recorder(scenario.n_steps + 1, {
+        "time": ["time"],
+        "head": ["head.x", "head.y", "head.z"],
+        "angle": [f"angle.{j}" for j in tables.joint_names],
+        "force": [f"force.{h_}" for h_ in tables.force_names],
+        "box": tables.box_input_names(),
+        "belt": [f"belt.{k}" for k in belt0],
+        "seat": [f"seat.{k}" for k in seat0],
+        "surface": [f"surface.{k}" for k in surf0],
+        "grip": ["grip.hand_r", "grip.hand_l"],
+        "region": [f"region.{r}.{c}" for r in REGION_NAMES for c in "xyz"],
+        "head_rotation": ["head.rotation"],
+        "energy": ["energy"],
+        "activation": outputs[:n_muscles],
+        "signals": outputs[n_muscles:],
+        "node": tables.node_input_names() if scenario.record_nodes else [],
+    })
+    plant_columns = rec.slices["head_rotation"].stop - rec.slices["head"].start
+    if len(occupant.readout_vector()) != plant_columns:
+        raise RuntimeError(f"plant read-outs: {len(occupant.readout_vector())} values for {plant_columns} columns")
+    return rec
+
+
+def _python_loop(scenario: Scenario, fmu: ControllerFmu | None, occupant: Any, rec: _Recorder, pictures: Any,
+                 with_energy: bool, previous_nodes: np.ndarray, constant: np.ndarray | None, n_muscles: int,
+                 bar: Any, loop_times: list[float]) -> None:
+    """The communication points one by one in Python (where the compiled loop cannot run): read and record the
+    plant, check it for divergence, step the FMU and then the plant. The time spent in the FMU and in the
+    read-outs (s) is added to loop_times as it goes (kept when a step raises)."""
+    n_steps, h = scenario.n_steps, scenario.step
+    clock = wallclock.perf_counter
+    plant_timers = getattr(occupant, "timers", {})
+    for n in range(n_steps + 1):
+        if (interrupt := pending_interrupt()) is not None:  # one raised where Python drops it (a C callback)
+            raise interrupt
+        if n == n_steps // 2:
+            pause_point("steps")
+        t = scenario.t_start + n * h
+        start, read_before = clock(), plant_timers.get("state", 0.0)
+        state = _sample(occupant)
+        nodes = state["nodes"]
+        _record_plant(rec, n, t, occupant, state, with_energy)
+        loop_times[1] += clock() - start - (plant_timers.get("state", 0.0) - read_before)   # (the plant's read)
+        if pictures is not None:
+            pictures.offer(t, h, occupant)
+        step_vectors = nodes - previous_nodes
+        speed = math.sqrt(float((step_vectors * step_vectors).sum(axis=-1).max())) / h
+        if not math.isfinite(speed):  # NaN anywhere in the nodes, also at n = 0 (NaN - NaN)
+            raise PlantDiverged.nan(t)
+        if speed > scenario.max_speed:
+            raise PlantDiverged.too_fast(t, speed, scenario.max_speed)
+        previous_nodes = nodes.copy()
+        if n == n_steps:
+            break
+        start = clock()
+        if fmu is None:
+            out = constant
+        else:
+            _fmu_inputs(scenario, state, out=fmu.inputs)
+            fmu.set_inputs()
+            out = fmu.do_step(t, h)
+        loop_times[0] += clock() - start
+        activations = out[:n_muscles].copy()
+        rec.put(n, "activation", activations)
+        rec.put(n, "signals", out[n_muscles:])
+        occupant.step(activations, h)
+        if n % 20 == 0:
+            bar.update(20)
+
+
+def _add_loop_timing(summary: dict[str, Any], occupant: Any, progress: _Progress, loop_path: str,
+                     timers_before: dict[str, float], fmu_time: float, readout_time: float) -> None:
+    """The loop's timing in the summary: pybullet's own stepSimulation inside the loop (timed by the plant, the
+    physics that cannot be avoided), which paths stepped plant and master, and the loop's breakdown."""
+    sim_time = float(getattr(occupant, "step_simulation_time", float("nan")))
+    summary["step_simulation_time_s"] = round(sim_time, 4)
+    summary["plant_step_path"] = getattr(occupant, "step_path", None)   # compiled, or python: why
+    summary["master_loop_path"] = loop_path                               # likewise
+    summary["loop_to_step_simulation"] = round(progress.loop_time / sim_time, 3) if sim_time > 0 else None
+    plant_timers = getattr(occupant, "timers", {})
+    in_loop = {k: v - timers_before.get(k, 0.0) for k, v in plant_timers.items()}
+    summary["loop_breakdown_s"] = loop_breakdown(progress.loop_time, sim_time, in_loop, fmu_time, readout_time)
 
 
 def _compiled_loop(scenario: Scenario, tables: Tables, occupant: Any, fmu: ControllerFmu | None,

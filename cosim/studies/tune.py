@@ -347,41 +347,10 @@ def tune(config: TuningConfig, scheduler: str | None = None, n_workers: int | No
             if pool_scenarios is None:
                 pool_scenarios = pool.client.scatter([(list(s.curves), list(s.penalties)) for s in config.scenarios],
                                                      broadcast=True)
-            tasks = []
-            for m in todo:
-                values = parameter_values(config, pending[m])
-                for k, s in enumerate(config.scenarios):
-                    folder = config.output / "runs" / f"{gen:04d}_{m:02d}_{s.name}"
-                    try:
-                        scenario = s.base.scenario({FMU_PREFIX + name: v for name, v in values.items()},
-                                                   write_outputs=config.write_runs, output_folder=folder)
-                    except ConfigError as exc:   # e.g. its FMU vanished (rebuilt) since the study started
-                        raise StudyStopped(f"{exc} (the study is saved in {config.output}; the same command "
-                                           f"resumes it)") from None
-                    tasks.append((m, k, scenario))
+            tasks = _generation_tasks(config, gen, pending, todo)
             futures = [pool.client.submit(_evaluate, scenario, pool_scenarios[k], pure=False)
                        for (_, k, scenario) in tasks]
-            by_member: dict[int, dict[int, dict[str, Any]]] = {m: {} for m in todo}
-            from distributed import as_completed
-            for future in as_completed(futures):
-                m, k, _ = tasks[futures.index(future)]
-                try:
-                    result = future.result()
-                except Exception as exc:   # the worker died: the run is failed, the study goes on
-                    result = {"complete": False, "error": f"worker lost: {type(exc).__name__}: {exc}",
-                              "ratings": [], "penalties": []}
-                if result.get("fatal"):
-                    raise StudyStopped(f"scenario {config.scenarios[k].name}: {result['error']} (the study is "
-                                       f"saved in {config.output}; the same command resumes it)")
-                by_member[m][k] = result
-                if len(by_member[m]) == len(config.scenarios):
-                    value, details = score(config, [by_member[m][i] for i in range(len(config.scenarios))])
-                    row = {"evaluation": len(history), "generation": gen, "member": m, "score": value,
-                           **{f"param.{n}": v for n, v in parameter_values(config, pending[m]).items()},
-                           **details}
-                    history.append(row)
-                    finished[m] = row
-                    done_here += 1
+            done_here += _collect_generation(config, gen, pending, todo, tasks, futures, history, finished)
             values_u = pending
             scores = [finished[m]["score"] for m in range(len(pending))]
             es.tell(values_u, scores)
@@ -414,6 +383,56 @@ def tune(config: TuningConfig, scheduler: str | None = None, n_workers: int | No
     if stopped is not None:
         raise stopped
     return _finish(config, history, interrupted, elapsed, done_here)
+
+
+def _generation_tasks(config: TuningConfig, gen: int, pending: list[np.ndarray],
+                      todo: list[int]) -> list[tuple[int, int, Any]]:
+    """(member, scenario index, scenario) of every run generation `gen` still needs; StudyStopped when a
+    scenario cannot be made (e.g. its FMU vanished since the study started)."""
+    tasks = []
+    for m in todo:
+        values = parameter_values(config, pending[m])
+        for k, s in enumerate(config.scenarios):
+            folder = config.output / "runs" / f"{gen:04d}_{m:02d}_{s.name}"
+            try:
+                scenario = s.base.scenario({FMU_PREFIX + name: v for name, v in values.items()},
+                                           write_outputs=config.write_runs, output_folder=folder)
+            except ConfigError as exc:   # e.g. its FMU vanished (rebuilt) since the study started
+                raise StudyStopped(f"{exc} (the study is saved in {config.output}; the same command "
+                                   f"resumes it)") from None
+            tasks.append((m, k, scenario))
+    return tasks
+
+
+def _collect_generation(config: TuningConfig, gen: int, pending: list[np.ndarray], todo: list[int],
+                        tasks: list[tuple[int, int, Any]], futures: list[Any], history: list[dict[str, Any]],
+                        finished: dict[int, dict[str, Any]]) -> int:
+    """The generation's runs as they complete: a member is scored (and its row appended to `history` and
+    `finished`) once all its scenarios are in; a lost worker fails its run, a fatal error stops the study.
+    Returns how many members were scored."""
+    from distributed import as_completed
+    by_member: dict[int, dict[int, dict[str, Any]]] = {m: {} for m in todo}
+    scored = 0
+    for future in as_completed(futures):
+        m, k, _ = tasks[futures.index(future)]
+        try:
+            result = future.result()
+        except Exception as exc:   # the worker died: the run is failed, the study goes on
+            result = {"complete": False, "error": f"worker lost: {type(exc).__name__}: {exc}",
+                      "ratings": [], "penalties": []}
+        if result.get("fatal"):
+            raise StudyStopped(f"scenario {config.scenarios[k].name}: {result['error']} (the study is "
+                               f"saved in {config.output}; the same command resumes it)")
+        by_member[m][k] = result
+        if len(by_member[m]) == len(config.scenarios):
+            value, details = score(config, [by_member[m][i] for i in range(len(config.scenarios))])
+            row = {"evaluation": len(history), "generation": gen, "member": m, "score": value,
+                   **{f"param.{n}": v for n, v in parameter_values(config, pending[m]).items()},
+                   **details}
+            history.append(row)
+            finished[m] = row
+            scored += 1
+    return scored
 
 
 def _evaluate(scenario: Any, objective: tuple[list[Curve], list[Penalty]]) -> dict[str, Any]:

@@ -181,8 +181,10 @@ def bench_plant_and_cosim(fmu_path: Path, repeats: int, t_end: float = 0.4,
 
     results: dict[str, object] = {}
     for h_ms in steps_ms:
+        # the plant's own substep (four per 1 ms step), or h where h is shorter
+        substep = min(PlantOptions().substep, h_ms / 1000.0)
         scenario = paper_scenario("braced", "5g", write_outputs=False, fmu_path=fmu_path, step=h_ms / 1000.0,
-                                  t_end=t_end, plant_options={"substep": min(1.0, h_ms) / 1000.0})
+                                  t_end=t_end, plant_options={"substep": substep})
         cosim_runs, run_walls, ratios, recorded = [], [], [], None
         parts: dict[str, list[float]] = {}
         # untimed first run: loading the plant's compiled routines (numba cache) is a one-off per process,
