@@ -9,7 +9,8 @@ VPY := $(abspath $(VENV))/$(VENV_BIN)/python$(EXE)
 BUILD := build
 JOBS ?= 2
 
-.PHONY: all venv fmu run test check-fmu validate bench fuzz twin clean validate-fmu test-native bench-smoke importers importer-drivers
+.PHONY: all venv fmu run test check-fmu validate bench fuzz twin clean validate-fmu test-native bench-smoke importers importer-drivers \
+	docs docs-build
 
 all: fmu
 
@@ -48,6 +49,17 @@ twin: fmu
 
 test: fmu importer-drivers
 	$(VPY) -m pytest -n $(JOBS) tests
+
+# The documentation site: regenerate its measured data (validate, both sets, and the full bench: several
+# minutes; docs/generate.py, which refuses uncommitted changes to tracked files so that the stamp names the
+# measured code), then build it into site/. `make docs-build` builds from the committed data alone, as
+# `make test` does (tests/test_docs_site.py).
+docs: fmu
+	$(VPY) docs/generate.py
+	$(VPY) -m mkdocs build --strict
+
+docs-build: venv
+	$(VPY) -m mkdocs build --strict
 
 # Drivers of the importer matrix that are not Python packages (tests/importers/), built once into
 # build/importers/ (cargo's cache makes later runs instant); without cargo or Maven, their tests say why they skip.
