@@ -7,8 +7,8 @@
 Every figure on the site that comes from a run is included from docs/data/, never typed into a page:
 
 - docs/data/validation/<set>/: summary.csv, summary.md, checks.md and validation.json of
-  `python -m cosim validate --set <set>` (the paper and physiological sets), and the 5.0 G braced run's
-  key-frame strip;
+  `python -m cosim validate --set <set>` (the paper and physiological sets), and the paper set's 5.0 G braced
+  run's key-frame strip;
 - docs/data/bench/: bench.json, bench.md and convergence_<set>.md of `python -m cosim bench`;
 - docs/data/stamp.json: the commit of this repository the runs were made from (HEAD when they started, with
   the work tree's tracked files unchanged), the machine (cosim.studies.bench.run.machine()), the dates;
@@ -83,7 +83,7 @@ def collect(staging: Path) -> None:
         for name in VALIDATION_FILES:
             shutil.copy2(src / name, dst / name)
         frames = src / KEY_FRAMES_RUN / "key_frames.png"
-        if frames.is_file() and frames.stat().st_size <= MAX_IMAGE_BYTES:
+        if scenario_set == "paper" and frames.is_file() and frames.stat().st_size <= MAX_IMAGE_BYTES:
             shutil.copy2(frames, dst / f"key_frames_{KEY_FRAMES_RUN}.png")
     src, dst = staging / "bench", DATA / "bench"
     dst.mkdir(parents=True, exist_ok=True)
@@ -92,7 +92,10 @@ def collect(staging: Path) -> None:
         raise SystemExit("bench.json is from a smoke run: its timings mean nothing")
     for name in [*BENCH_FILES, *sorted(p.name for p in src.glob("convergence_*.md"))]:
         shutil.copy2(src / name, dst / name)
-    stamp = {**start, "finished_utc": now(),
+    last = max((staging / "bench" / "bench.json").stat().st_mtime,
+               *((staging / "validation" / s / "validation.json").stat().st_mtime for s in SETS))
+    finished = datetime.datetime.fromtimestamp(last, datetime.timezone.utc).isoformat(timespec="seconds")
+    stamp = {**start, "finished_utc": finished, "collected_utc": now(),
              "commands": [f"python -m cosim validate --set {s}" for s in SETS] + ["python -m cosim bench"]}
     stamp.pop("dirty")
     (DATA / "stamp.json").write_text(json.dumps(stamp, indent=2) + "\n")
