@@ -364,6 +364,38 @@ class SkeletonMixin:
         raise ValueError(f"the initial posture of plant/joint_properties.csv puts {state}")
 
 
+    def _segment_shape(self, name: str) -> tuple[int, int]:
+        """pybullet collision and visual shape arrays of segment `name` (spheres, boxes, capsules along Y), in its
+        link frame; (-1, -1) for a segment without shapes."""
+        cid, seg = self._cid, self.segments
+        capsule_q = _matrix_to_quat(np.column_stack(([1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0])))  # local z -> Y
+        shapes = seg[name].shapes
+        if not shapes:
+            return -1, -1
+        # shapes relative to the link frame: the base frame is the pelvis CoM, a link's frame its pivot
+        ref = seg[name].com if name == "pelvis" else seg[name].pivot
+        types, radii, halfs, lengths, poss, orns = [], [], [], [], [], []
+        for kind, par, c in shapes:
+            poss.append((c - ref).tolist())
+            if kind == "sphere":
+                types.append(pb.GEOM_SPHERE); radii.append(par[0]); halfs.append([0, 0, 0]); lengths.append(0)
+                orns.append([0, 0, 0, 1.0])
+            elif kind == "box":
+                types.append(pb.GEOM_BOX); radii.append(0); halfs.append(list(par)); lengths.append(0)
+                orns.append([0, 0, 0, 1.0])
+            else:   # capsule along the segment's Y: (radius, cylinder length)
+                types.append(pb.GEOM_CAPSULE); radii.append(par[0]); halfs.append([0, 0, 0])
+                lengths.append(par[1]); orns.append(capsule_q)
+        col = pb.createCollisionShapeArray(types, radii=radii, halfExtents=halfs, lengths=lengths,
+                                           collisionFramePositions=poss, collisionFrameOrientations=orns,
+                                           physicsClientId=cid)
+        # visual shapes always (cheap; they let getCameraImage render a DIRECT-mode occupant)
+        vis = pb.createVisualShapeArray(types, radii=radii, halfExtents=halfs, lengths=lengths,
+                                        visualFramePositions=poss, visualFrameOrientations=orns,
+                                        physicsClientId=cid)
+        return col, vis
+
+
     def _build_occupant(self, order, axis_name, q0_col, origin, frame) -> None:
         cid, opt, seg = self._cid, self.options, self.segments
         link_masses, link_cols, link_vis, link_pos, link_orn = [], [], [], [], []
@@ -371,35 +403,6 @@ class SkeletonMixin:
         inertia_diag = []
         seg_link = {"pelvis": -1}
         dof_of_col = np.full(self.n_cols, -1, dtype=int)
-
-        capsule_q = _matrix_to_quat(np.column_stack(([1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0])))  # local z -> Y
-
-        def shape(name):
-            shapes = seg[name].shapes
-            if not shapes:
-                return -1, -1
-            # shapes relative to the link frame: the base frame is the pelvis CoM, a link's frame its pivot
-            ref = seg[name].com if name == "pelvis" else seg[name].pivot
-            types, radii, halfs, lengths, poss, orns = [], [], [], [], [], []
-            for kind, par, c in shapes:
-                poss.append((c - ref).tolist())
-                if kind == "sphere":
-                    types.append(pb.GEOM_SPHERE); radii.append(par[0]); halfs.append([0, 0, 0]); lengths.append(0)
-                    orns.append([0, 0, 0, 1.0])
-                elif kind == "box":
-                    types.append(pb.GEOM_BOX); radii.append(0); halfs.append(list(par)); lengths.append(0)
-                    orns.append([0, 0, 0, 1.0])
-                else:   # capsule along the segment's Y: (radius, cylinder length)
-                    types.append(pb.GEOM_CAPSULE); radii.append(par[0]); halfs.append([0, 0, 0])
-                    lengths.append(par[1]); orns.append(capsule_q)
-            col = pb.createCollisionShapeArray(types, radii=radii, halfExtents=halfs, lengths=lengths,
-                                               collisionFramePositions=poss, collisionFrameOrientations=orns,
-                                               physicsClientId=cid)
-            # visual shapes always (cheap; they let getCameraImage render a DIRECT-mode occupant)
-            vis = pb.createVisualShapeArray(types, radii=radii, halfExtents=halfs, lengths=lengths,
-                                            visualFramePositions=poss, visualFrameOrientations=orns,
-                                            physicsClientId=cid)
-            return col, vis
 
         for name in order[1:]:
             s = seg[name]
@@ -415,7 +418,7 @@ class SkeletonMixin:
                 link_pos.append(jpos.tolist() if k == 0 else [0.0, 0.0, 0.0])
                 link_orn.append([0.0, 0.0, 0.0, 1.0])
                 if last:
-                    col, vis = shape(name)
+                    col, vis = self._segment_shape(name)
                     link_masses.append(s.mass)
                     link_inertial_pos.append((s.com - s.pivot).tolist())
                     inertia_diag.append(s.inertia.tolist())
@@ -430,7 +433,7 @@ class SkeletonMixin:
                 dof_of_col[c] = parent_link
             seg_link[name] = parent_link
 
-        col, vis = shape("pelvis")
+        col, vis = self._segment_shape("pelvis")
         pel = seg["pelvis"]
         base_pos = origin["pelvis"] + frame["pelvis"] @ pel.com
         self.occ = pb.createMultiBody(
@@ -450,7 +453,14 @@ class SkeletonMixin:
         for i, I in enumerate(inertia_diag):
             pb.changeDynamics(occ, i, localInertiaDiagonal=I, linearDamping=0, angularDamping=0, jointDamping=0,
                               lateralFriction=opt.seat_friction, physicsClientId=cid)
-        self.n_links = len(link_masses)
+        self._record_links(order, len(link_masses), seg_link, dof_of_col, q0_col)
+
+
+    def _record_links(self, order, n_links: int, seg_link: dict[str, int], dof_of_col: np.ndarray,
+                      q0_col: np.ndarray) -> None:
+        """The built multibody's link bookkeeping, its initial posture set, and pybullet's collisions off."""
+        cid, occ = self._cid, self.occ
+        self.n_links = n_links
         self.seg_link = seg_link
         # the DOF of each column: a pivot column its own DOF, a controlled rotation of a single-pivot joint
         # likewise; a controlled rotation of a multi-pivot joint has none (-1)
@@ -464,7 +474,7 @@ class SkeletonMixin:
         # (plant/contacts.py); the shapes stay for their visuals and for placing the body on the seat
         for link in range(-1, self.n_links):
             pb.setCollisionFilterGroupMask(occ, link, 0, 0, physicsClientId=cid)
-        self.pelvis_com = pel.com.copy()
+        self.pelvis_com = self.segments["pelvis"].com.copy()
         self.body_link_ids = [seg_link[n] for n in self.body_names[1:]]
         # the plant's own segments between the 17 body parts (neck link, abdomen): read by `energy`
         self.extra_segment_names = [n for n in order[1:] if n not in self.body_names]

@@ -305,6 +305,68 @@ def machine() -> str:
     return f"{cpu}, {os.cpu_count()} cores, Linux {platform.release()}, Python {platform.python_version()}"
 
 
+def _controller_rows(row: Callable[..., None], report: dict[str, object], fmu_path: Path, reps: int, c_steps: int,
+                     py_steps: int) -> dict[str, Stat]:
+    """Rows 1-3: the controller in C, the numpy reference, the FMU through fmpy; returns the C loop's figures."""
+    c = bench_c(BUILD, c_steps, reps)
+    report["c_loop"] = {k: v.__dict__ for k, v in c.items()}
+    row("1", "controller_step, C core (218 × 36, total mode)", c["controller_step_us"], "µs/step", "≤ 2")
+    row("1", "fmi2DoStep in a C loop", c["fmi2DoStep_us"], "µs/step", "≤ 2")
+    row("1", "fmi2SetReal(40) + fmi2DoStep + fmi2GetReal(218) in C", c["exchange_us"], "µs/step")
+    row("1", "fmi2DoStep with 100 ms neural delay + first-order activation dynamics (h = 1 ms)",
+        c["fmi2DoStep_delay_dynamics_us"], "µs/step", "< 3")
+    if "fmi3DoStep_us" in c:
+        row("1", "fmi3DoStep in a C loop (FMI 3.0 adapter, same core)", c["fmi3DoStep_us"], "µs/step", "≤ 2")
+        row("1", "fmi3SetFloat64(40) + fmi3DoStep + fmi3GetFloat64(218) in C", c["exchange3_us"], "µs/step")
+    ref = bench_reference(py_steps // 2, reps)
+    report["reference_us"] = ref.__dict__
+    row("2", "numpy reference controller, one step", ref, "µs/step")
+    ratio = Stat.of([ref.median / c["controller_step_us"].median])
+    report["ratio_reference_over_c"] = ratio.median
+    row("1/2", "speed-up of the C core over numpy", ratio, "×", "≥ 20")
+    fm, n_in, n_out = bench_fmpy(fmu_path, py_steps * 4, reps)
+    row("3", f"FMU via fmpy raw calls: set {n_in}, doStep, get {n_out}", fm, "µs/step", "≤ 10")
+    fm_nb, n_in_nb, _ = bench_fmpy(fmu_path, py_steps * 4, reps, nodes_box=True)
+    row("3", f"same, nodes + box mode (set {n_in_nb})", fm_nb, "µs/step")
+    report["fmpy_us"] = {"angles_direct": fm.__dict__, "nodes_box": fm_nb.__dict__}
+    micro = bench_microsteps(fmu_path, py_steps * 4, reps)
+    report["microsteps_us"] = micro.__dict__
+    row("3", "nodes mode, kD ≠ 0, h = 1 µs (FE-code stepping): set 153, doStep, get 218", micro, "µs/step")
+    row("3", "cost per simulated second at h = 1 µs (10⁶ steps)", Stat.of([micro.median]), "s/s")
+
+    return c
+
+
+def _cosim_rows(row: Callable[..., None], report: dict[str, object], fmu_path: Path, smoke: bool) -> None:
+    """Rows 4-6: the plant alone, the co-simulation's lockstep loop and its parts, and the cost's growth in 1/h."""
+    steps_ms = (1.0,) if smoke else GROWTH_STEPS_MS
+    pc = bench_plant_and_cosim(fmu_path, 1 if smoke else 3, t_end=-0.1 if smoke else 0.4, steps_ms=steps_ms)
+    one = pc["1ms"]
+    row("4", "plant alone, activations from a recorded array (h = 1 ms)", one["plant_us_per_step"], "µs/step")
+    row("5", "full co-simulation, lockstep loop (h = 1 ms)", one["cosim_us_per_step"], "µs/step")
+    overhead = Stat.of([(one["cosim_us_per_step"].median - one["plant_us_per_step"].median)
+                        / one["plant_us_per_step"].median * 100.0])
+    row("5", "coupling overhead (co-simulation − plant) / plant", overhead, "%", "≤ 15")
+    row("5", f"lockstep loop / its own pybullet stepSimulation time (same run; {one['paths']})",
+        one["loop_to_step_simulation"], "ratio", "≤ 1.4")
+    for part, what in LOOP_PARTS.items():
+        if part in one["loop_parts_us_per_step"]:
+            row("5", what, one["loop_parts_us_per_step"][part], "µs/step")
+    row("5", f"one 5.0 G braced run ({one['n_steps']} steps, incl. plant set-up and settling)", one["run_wall_s"],
+        "s wall", "≤ 1.5")
+    report["plant_cosim"] = {k: {kk: (vv.__dict__ if isinstance(vv, Stat) else
+                                      {p: st.__dict__ for p, st in vv.items()} if isinstance(vv, dict) else vv)
+                                 for kk, vv in v.items()} for k, v in pc.items()}
+    if len(steps_ms) > 1:
+        per_sim_s = [pc[f"{h:g}ms"]["cosim_s_per_sim_s"].median for h in steps_ms]
+        exp_h = fitted_exponent([1.0 / h for h in steps_ms], per_sim_s)
+        report["growth_cosim_exponent_in_1_over_h"] = exp_h
+        for h in steps_ms:
+            row("6", f"co-simulation cost per simulated second, h = {h:g} ms", pc[f"{h:g}ms"]["cosim_s_per_sim_s"],
+                "s/s")
+        row("6", "fitted exponent of cost in 1/h", Stat.of([exp_h]), "")
+
+
 def convergence_rows(rows: list[dict[str, str]], report: dict[str, object], out_dir: Path, smoke: bool) -> None:
     """Row 9: every reported figure of validate's eight runs in both scenario sets at the default steps against
     half of them (cosim.studies.bench.convergence): how many are within 2 % or their floor, and the worst. Each set's whole
@@ -344,58 +406,8 @@ def main(smoke: bool = False, output: Path | None = None) -> int:
     def row(item: str, what: str, stat: Stat, unit: str, budget: str = "") -> None:
         rows.append({"#": item, "measurement": what, "median (p25–p75, n)": stat.text(), "unit": unit, "budget": budget})
 
-    c = bench_c(BUILD, c_steps, reps)
-    report["c_loop"] = {k: v.__dict__ for k, v in c.items()}
-    row("1", "controller_step, C core (218 × 36, total mode)", c["controller_step_us"], "µs/step", "≤ 2")
-    row("1", "fmi2DoStep in a C loop", c["fmi2DoStep_us"], "µs/step", "≤ 2")
-    row("1", "fmi2SetReal(40) + fmi2DoStep + fmi2GetReal(218) in C", c["exchange_us"], "µs/step")
-    row("1", "fmi2DoStep with 100 ms neural delay + first-order activation dynamics (h = 1 ms)",
-        c["fmi2DoStep_delay_dynamics_us"], "µs/step", "< 3")
-    if "fmi3DoStep_us" in c:
-        row("1", "fmi3DoStep in a C loop (FMI 3.0 adapter, same core)", c["fmi3DoStep_us"], "µs/step", "≤ 2")
-        row("1", "fmi3SetFloat64(40) + fmi3DoStep + fmi3GetFloat64(218) in C", c["exchange3_us"], "µs/step")
-    ref = bench_reference(py_steps // 2, reps)
-    report["reference_us"] = ref.__dict__
-    row("2", "numpy reference controller, one step", ref, "µs/step")
-    ratio = Stat.of([ref.median / c["controller_step_us"].median])
-    report["ratio_reference_over_c"] = ratio.median
-    row("1/2", "speed-up of the C core over numpy", ratio, "×", "≥ 20")
-    fm, n_in, n_out = bench_fmpy(fmu_path, py_steps * 4, reps)
-    row("3", f"FMU via fmpy raw calls: set {n_in}, doStep, get {n_out}", fm, "µs/step", "≤ 10")
-    fm_nb, n_in_nb, _ = bench_fmpy(fmu_path, py_steps * 4, reps, nodes_box=True)
-    row("3", f"same, nodes + box mode (set {n_in_nb})", fm_nb, "µs/step")
-    report["fmpy_us"] = {"angles_direct": fm.__dict__, "nodes_box": fm_nb.__dict__}
-    micro = bench_microsteps(fmu_path, py_steps * 4, reps)
-    report["microsteps_us"] = micro.__dict__
-    row("3", "nodes mode, kD ≠ 0, h = 1 µs (FE-code stepping): set 153, doStep, get 218", micro, "µs/step")
-    row("3", "cost per simulated second at h = 1 µs (10⁶ steps)", Stat.of([micro.median]), "s/s")
-
-    steps_ms = (1.0,) if smoke else GROWTH_STEPS_MS
-    pc = bench_plant_and_cosim(fmu_path, 1 if smoke else 3, t_end=-0.1 if smoke else 0.4, steps_ms=steps_ms)
-    one = pc["1ms"]
-    row("4", "plant alone, activations from a recorded array (h = 1 ms)", one["plant_us_per_step"], "µs/step")
-    row("5", "full co-simulation, lockstep loop (h = 1 ms)", one["cosim_us_per_step"], "µs/step")
-    overhead = Stat.of([(one["cosim_us_per_step"].median - one["plant_us_per_step"].median)
-                        / one["plant_us_per_step"].median * 100.0])
-    row("5", "coupling overhead (co-simulation − plant) / plant", overhead, "%", "≤ 15")
-    row("5", f"lockstep loop / its own pybullet stepSimulation time (same run; {one['paths']})",
-        one["loop_to_step_simulation"], "ratio", "≤ 1.4")
-    for part, what in LOOP_PARTS.items():
-        if part in one["loop_parts_us_per_step"]:
-            row("5", what, one["loop_parts_us_per_step"][part], "µs/step")
-    row("5", f"one 5.0 G braced run ({one['n_steps']} steps, incl. plant set-up and settling)", one["run_wall_s"],
-        "s wall", "≤ 1.5")
-    report["plant_cosim"] = {k: {kk: (vv.__dict__ if isinstance(vv, Stat) else
-                                      {p: st.__dict__ for p, st in vv.items()} if isinstance(vv, dict) else vv)
-                                 for kk, vv in v.items()} for k, v in pc.items()}
-    if len(steps_ms) > 1:
-        per_sim_s = [pc[f"{h:g}ms"]["cosim_s_per_sim_s"].median for h in steps_ms]
-        exp_h = fitted_exponent([1.0 / h for h in steps_ms], per_sim_s)
-        report["growth_cosim_exponent_in_1_over_h"] = exp_h
-        for h in steps_ms:
-            row("6", f"co-simulation cost per simulated second, h = {h:g} ms", pc[f"{h:g}ms"]["cosim_s_per_sim_s"],
-                "s/s")
-        row("6", "fitted exponent of cost in 1/h", Stat.of([exp_h]), "")
+    c = _controller_rows(row, report, fmu_path, reps, c_steps, py_steps)
+    _cosim_rows(row, report, fmu_path, smoke)
 
     anim = bench_animation(fmu_path, 1 if smoke else 3, t_end=-0.1 if smoke else 0.4)
     report["animation"] = {k: v.__dict__ for k, v in anim.items()}
