@@ -39,7 +39,7 @@ def _tissue(k0, d0, d):
 
 
 @njit(cache=True, inline="always", error_model="numpy", _nrt=False)
-def _stick_slip(n, x0, x1, v0, v1, fn, active, anchor, stuck, c_kt, c_ct, c_mu):
+def _stick_slip(n, x0, x1, v0, v1, fn, active, anchor, c_kt, c_ct, c_mu):
     """Tangential force (surface coordinates) of contact n: the stick spring from its anchor and its damping,
     capped by Coulomb's (elliptic) limit mu fn; beyond it the anchor slides so that the spring alone carries
     the limit. (v0, v1): the patch's velocity."""
@@ -109,8 +109,8 @@ def soft_contacts(P, R, V, W, h, c_body, c_local, c_surface, c_radius, c_kn, c_d
         else:
             anchor[n, 0] -= h * roll[0]
             anchor[n, 1] -= h * roll[1]
-        ft0, ft1 = _stick_slip(n, xi[0], xi[1], vel[0] + roll[0], vel[1] + roll[1], fn, active, anchor, stuck,
-                               c_kt, c_ct, c_mu)
+        ft0, ft1 = _stick_slip(n, xi[0], xi[1], vel[0] + roll[0], vel[1] + roll[1], fn, active, anchor, c_kt, c_ct,
+                               c_mu)
         eg0, eg1 = 0.0, 0.0
         if not active:
             ft0, ft1 = 0.0, 0.0

@@ -142,22 +142,36 @@ class SkeletonMixin:
         posture (pelvis mid-hip at the origin, pelvis reclined with the seat back). Returns what
         `_build_occupant` needs."""
         opt, tab = self.options, self.tables
-        self.segments = seg = build_segments(opt.neck_link_mass)
+        self.segments = build_segments(opt.neck_link_mass)
         self.body_names = list(tab.bodies)
+        P, pmhs, axis_name = self._rotation_table()
+        order, pivots, pivot_joint, joint_pivots, composite = self._pivot_tree(axis_name)
+        init_cols, col_rotation = self._extended_columns(P, pmhs, pivots, pivot_joint, joint_pivots, composite)
+        frames = self._initial_frames(order, init_cols)
+        set_by_plates: list[int] = []
+        if opt.foot_plate_angle_deg is not None:
+            set_by_plates, frames = self._soles_on_plates(order, init_cols, frames)
+        self._check_initial_posture(init_cols, col_rotation, set_by_plates)
+        q0_col, origin, frame = frames
+        return order, axis_name, q0_col, origin, frame
+
+    def _rotation_table(self) -> tuple[dict[str, np.ndarray], dict[str, dict], list[str]]:
+        """The 36 rotations' names, signs, axes and initial angles (joint_properties.csv, `initial_posture`
+        overrides); their passive properties P by column of joint_properties.csv, the PMHS pivot table (the
+        thoracic range scaled by its option) and each rotation's axis name."""
+        opt, joints = self.options, self.tables.joints
         props = read_joint_properties()
         pmhs = read_spine_pivots()
         for name, row in pmhs.items():          # the thoracic pivot's range is an assumption (sensitivity study)
             if name.startswith("trunk_thoracic."):
                 row["rom_min_deg"] *= opt.thoracic_range_scale
                 row["rom_max_deg"] *= opt.thoracic_range_scale
-        joints = tab.joints
         self.rotation_names = list(joints["name"])
-        n_rot = len(self.rotation_names)
         missing = set(self.rotation_names) - set(props)
         if missing:
             raise ValueError(f"joint_properties.csv lacks rotations {sorted(missing)}")
         self.sign = joints["sign"].to_numpy(dtype=np.float64)
-        self.axis_index = tab.joint_axis_index
+        self.axis_index = self.tables.joint_axis_index
         axis_name = list(joints["axis"])
         P = {k: np.array([props[r][k] for r in self.rotation_names]) for k in
              ("rom_min_deg", "rom_max_deg", "initial_deg", "stiffness_Nm_per_rad", "damping_Nms_per_rad",
@@ -168,8 +182,16 @@ class SkeletonMixin:
                 raise KeyError(f"initial_posture: unknown rotation '{name}'")
             init_deg[self.rotation_names.index(name)] = float(value)
         self.theta_table = np.radians(init_deg)
+        return P, pmhs, axis_name
 
-        # ---- anatomical joints (16) and their rotations in chain order
+    def _pivot_tree(self, axis_name: list[str]) -> tuple[list[str], list[str], list[int], dict[int, list[int]],
+                                                         list[int]]:
+        """The 16 anatomical joints with their rotations in chain order, and the segment tree depth-first
+        (pybullet numbers a multibody's links depth-first, so building them in this order keeps our link
+        indices); every non-base segment is one pivot. Returns the order, the pivots' segments, each pivot's
+        joint, each joint's pivots and the joints of more than one pivot."""
+        seg, joints = self.segments, self.tables.joints
+        n_rot = len(self.rotation_names)
         pairs = list(zip(joints["proximal"], joints["distal"]))
         self.joint_pairs = list(dict.fromkeys(pairs))
         joint_of_rot = np.array([self.joint_pairs.index(p) for p in pairs])
@@ -182,9 +204,6 @@ class SkeletonMixin:
             chains.append(rots)
         self.chains = chains
         joint_of_name = {joints["joint"][j]: int(joint_of_rot[j]) for j in range(n_rot)}
-
-        # ---- the segment tree, depth-first (pybullet numbers a multibody's links depth-first, so building them
-        # in this order keeps our link indices); every non-base segment is one pivot
         children = {n: [c for c in seg if seg[c].parent == n] for n in seg}
         order: list[str] = []
 
@@ -209,122 +228,140 @@ class SkeletonMixin:
             if seg[pivots[ps[0]]].parent != prox or pivots[ps[-1]] != dist or any(
                     seg[pivots[b]].parent != pivots[a] for a, b in zip(ps, ps[1:])):
                 raise RuntimeError(f"body.py: the pivots of {prox} -> {dist} do not form a chain")
+        return order, pivots, pivot_joint, joint_pivots, composite
 
-        # ---- extended rotation columns: the 36 controlled rotations, then each pivot of a multi-pivot joint
-        col_name, col_axis, col_sign = list(self.rotation_names), list(self.axis_index), list(self.sign)
-        col_rotation = list(range(n_rot))                     # per column: the controlled rotation it belongs to
+    def _extended_columns(self, P: dict[str, np.ndarray], pmhs: dict[str, dict], pivots: list[str],
+                          pivot_joint: list[int], joint_pivots: dict[int, list[int]],
+                          composite: list[int]) -> tuple[np.ndarray, list[int]]:
+        """The extended rotation columns: the 36 controlled rotations, then each pivot of a multi-pivot joint,
+        with their passive properties (the pivots' in series: each stiffer by 1/share, so that the chain keeps
+        the lumped stiffness; the controlled rotations of those joints then carry none). Returns each column's
+        initial angle and the controlled rotation it belongs to."""
+        seg = self.segments
+        n_rot = len(self.rotation_names)
+        columns = {"name": list(self.rotation_names), "axis": list(self.axis_index), "sign": list(self.sign),
+                   "rotation": list(range(n_rot))}               # per column: the controlled rotation it belongs to
         pivot_cols: list[list[int]] = []                      # per pivot: its columns in chain order
-        k_p, c_p, s_p = P["stiffness_Nm_per_rad"].copy(), P["damping_Nms_per_rad"].copy(), P["stop_stiffness_Nm_per_rad"].copy()
-        lo, hi = np.radians(P["rom_min_deg"]), np.radians(P["rom_max_deg"])
-        ext_k, ext_c, ext_s, ext_lo, ext_hi, ext_init = [list(a) for a in (k_p, c_p, s_p, lo, hi, self.theta_table)]
+        lumped = {"k": P["stiffness_Nm_per_rad"].copy(), "c": P["damping_Nms_per_rad"].copy(),
+                  "s": P["stop_stiffness_Nm_per_rad"].copy(), "lo": np.radians(P["rom_min_deg"]),
+                  "hi": np.radians(P["rom_max_deg"])}
+        ext = {key: list(a) for key, a in (("k", lumped["k"]), ("c", lumped["c"]), ("s", lumped["s"]),
+                                           ("lo", lumped["lo"]), ("hi", lumped["hi"]), ("init", self.theta_table))}
         self.pivot_share: dict[str, float] = {}
         self.pivot_rom_source: dict[str, str] = {}
         for p, n in enumerate(pivots):
             jj = pivot_joint[p]
             if jj not in composite:
-                pivot_cols.append(list(chains[jj]))
+                pivot_cols.append(list(self.chains[jj]))
                 continue
             pname = seg[n].pivot_name
             if pname is None or pname not in PIVOT_TORQUE_SHARE:
                 raise RuntimeError(f"body.py: pivot of segment {n} of a multi-pivot joint needs a known pivot_name")
             names = [seg[pivots[q]].pivot_name for q in joint_pivots[jj]]
-            cols = []
-            for j in chains[jj]:
-                motion = self.rotation_names[j].split(".", 1)[1]
-                row = pmhs[f"{pname}.{motion}"]
-                share = pivot_compliance_shares(pmhs, names, motion)[names.index(pname)]
-                pmhs_lo, pmhs_hi = math.radians(row["rom_min_deg"]), math.radians(row["rom_max_deg"])
-                if opt.condition == "cadaver":
-                    r_lo, r_hi = pmhs_lo, pmhs_hi                 # passive (PMHS) ranges
-                else:
-                    # volunteers: the lumped active range of joint_properties.csv, divided in the PMHS proportion
-                    tot_lo = sum(math.radians(pmhs[f"{q}.{motion}"]["rom_min_deg"]) for q in names)
-                    tot_hi = sum(math.radians(pmhs[f"{q}.{motion}"]["rom_max_deg"]) for q in names)
-                    r_lo, r_hi = lo[j] * pmhs_lo / tot_lo, hi[j] * pmhs_hi / tot_hi
-                cols.append(len(col_name))
-                col_name.append(f"{pname}.{motion}")
-                col_rotation.append(j)
-                col_axis.append(self.axis_index[j])
-                col_sign.append(self.sign[j])
-                # springs in series: each pivot is stiffer by 1/share, so the chain keeps the lumped stiffness
-                ext_k.append(k_p[j] / share)
-                ext_c.append(c_p[j] / share)
-                ext_s.append(s_p[j] / share)
-                ext_lo.append(r_lo)
-                ext_hi.append(r_hi)
-                ext_init.append(self.theta_table[j] * share)   # the initial posture divided by compliance
-                self.pivot_rom_source[f"{pname}.{motion}"] = row["source"]
+            pivot_cols.append(self._pivot_columns(pname, names, self.chains[jj], pmhs, lumped, columns, ext))
             self.pivot_share[pname] = PIVOT_TORQUE_SHARE[pname]
-            pivot_cols.append(cols)
         for jj in composite:
-            for j in chains[jj]:
-                ext_k[j] = ext_c[j] = ext_s[j] = 0.0           # passive properties live on the pivots
-                ext_lo[j], ext_hi[j] = -np.inf, np.inf
-        self.col_names = col_name
-        self.n_cols = len(col_name)
-        self.col_axis = np.array(col_axis, dtype=np.intp)
-        self.col_sign = np.array(col_sign, dtype=np.float64)
-        self.k_passive, self.c_passive, self.k_stop = np.array(ext_k), np.array(ext_c), np.array(ext_s)
+            for j in self.chains[jj]:
+                ext["k"][j] = ext["c"][j] = ext["s"][j] = 0.0  # passive properties live on the pivots
+                ext["lo"][j], ext["hi"][j] = -np.inf, np.inf
+        self.col_names = columns["name"]
+        self.n_cols = len(columns["name"])
+        self.col_axis = np.array(columns["axis"], dtype=np.intp)
+        self.col_sign = np.array(columns["sign"], dtype=np.float64)
+        self.k_passive, self.c_passive, self.k_stop = np.array(ext["k"]), np.array(ext["c"]), np.array(ext["s"])
         self.stop_alpha = STOP_HC_ALPHA          # s/rad, the stops' Hunt-Crossley damping (plant/stops.py)
-        self.rom_min, self.rom_max = np.array(ext_lo), np.array(ext_hi)
+        self.rom_min, self.rom_max = np.array(ext["lo"]), np.array(ext["hi"])
         self.pivot_cols = pivot_cols
         self.pivot_joint = np.array(pivot_joint, dtype=np.intp)
         self.composite_joints = composite
         self.joint_pivots = joint_pivots
-        pivot_of_segment = {n: p for p, n in enumerate(pivots)}
-        self._pivot_of_segment = pivot_of_segment
-        init_cols = np.array(ext_init)
+        self._pivot_of_segment = {n: p for p, n in enumerate(pivots)}
+        return np.array(ext["init"]), columns["rotation"]
 
-        def forward_kinematics():
-            # ---- initial DOF values: decompose each pivot's target rotation exp(r) (r from the table angles; a
-            # multi-pivot joint's angles divided by compliance) into the chain's intrinsic rotations (exact for
-            # 3-DOF pivots and for single-axis targets; for 2-DOF joints the third angle is dropped)
-            init_cols[:n_rot] = self.theta_table      # (the pivot columns of the neck and trunk keep their split)
-            q0 = np.zeros(self.n_cols)
-            for p, cols in enumerate(pivot_cols):
-                r = np.zeros(3)
-                for c in cols:
-                    r[self.col_axis[c]] = self.col_sign[c] * init_cols[c]
-                seq = ["xyz"[self.col_axis[c]] for c in cols]
-                seq += [a for a in "zxy" if a not in seq]
-                angles = quat_to_intrinsic_euler(rotvec_to_quat(r), "".join(seq).upper())
-                for k, c in enumerate(cols):
-                    q0[c] = angles[k]
+    def _pivot_columns(self, pname: str, names: list[str], chain: list[int], pmhs: dict[str, dict],
+                       lumped: dict[str, np.ndarray], columns: dict[str, list], ext: dict[str, list]) -> list[int]:
+        """The columns of pivot `pname` of a multi-pivot joint (its pivots `names`), one per rotation of the
+        joint's `chain`, appended to `columns` and `ext`: the PMHS range (the cadaver's) or the lumped active
+        range divided in the PMHS proportion (the volunteers'), the lumped properties over the pivot's share of
+        the compliance, and its share of the initial angle."""
+        cols = []
+        for j in chain:
+            motion = self.rotation_names[j].split(".", 1)[1]
+            row = pmhs[f"{pname}.{motion}"]
+            share = pivot_compliance_shares(pmhs, names, motion)[names.index(pname)]
+            pmhs_lo, pmhs_hi = math.radians(row["rom_min_deg"]), math.radians(row["rom_max_deg"])
+            if self.options.condition == "cadaver":
+                r_lo, r_hi = pmhs_lo, pmhs_hi                 # passive (PMHS) ranges
+            else:
+                # volunteers: the lumped active range of joint_properties.csv, divided in the PMHS proportion
+                tot_lo = sum(math.radians(pmhs[f"{q}.{motion}"]["rom_min_deg"]) for q in names)
+                tot_hi = sum(math.radians(pmhs[f"{q}.{motion}"]["rom_max_deg"]) for q in names)
+                r_lo, r_hi = lumped["lo"][j] * pmhs_lo / tot_lo, lumped["hi"][j] * pmhs_hi / tot_hi
+            cols.append(len(columns["name"]))
+            columns["name"].append(f"{pname}.{motion}")
+            columns["rotation"].append(j)
+            columns["axis"].append(self.axis_index[j])
+            columns["sign"].append(self.sign[j])
+            # springs in series: each pivot is stiffer by 1/share, so the chain keeps the lumped stiffness
+            ext["k"].append(lumped["k"][j] / share)
+            ext["c"].append(lumped["c"][j] / share)
+            ext["s"].append(lumped["s"][j] / share)
+            ext["lo"].append(r_lo)
+            ext["hi"].append(r_hi)
+            ext["init"].append(self.theta_table[j] * share)   # the initial posture divided by compliance
+            self.pivot_rom_source[f"{pname}.{motion}"] = row["source"]
+        return cols
 
-            # ---- numpy forward kinematics of the initial posture (pelvis mid-hip at the origin for now); origin
-            # and frame are each segment's design frame (body.py), its pivot at origin + frame @ pivot
-            R0 = np.column_stack(([1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]))
-            R_pelvis = rotation_matrix(np.array([0.0, -math.radians(opt.seat_back_recline_deg), 0.0])) @ R0
-            origin = {"pelvis": np.zeros(3)}
-            frame = {"pelvis": R_pelvis}
-            for n in order[1:]:
-                R_rel = np.eye(3)
-                for c in pivot_cols[pivot_of_segment[n]]:
-                    R_rel = R_rel @ _elementary("xyz"[self.col_axis[c]], q0[c])
-                par = seg[n].parent
-                frame[n] = frame[par] @ R_rel
-                origin[n] = origin[par] + frame[par] @ seg[n].joint_pos - frame[n] @ seg[n].pivot
-            return q0, origin, frame
+    def _initial_frames(self, order: list[str], init_cols: np.ndarray):
+        """The initial DOF values and every segment's design origin and frame (body.py; its pivot at origin +
+        frame @ pivot), the pelvis mid-hip at the origin for now, reclined with the seat back."""
+        # initial DOF values: decompose each pivot's target rotation exp(r) (r from the table angles; a
+        # multi-pivot joint's angles divided by compliance) into the chain's intrinsic rotations (exact for
+        # 3-DOF pivots and for single-axis targets; for 2-DOF joints the third angle is dropped)
+        seg, n_rot = self.segments, len(self.rotation_names)
+        init_cols[:n_rot] = self.theta_table      # (the pivot columns of the neck and trunk keep their split)
+        q0 = np.zeros(self.n_cols)
+        for cols in self.pivot_cols:
+            r = np.zeros(3)
+            for c in cols:
+                r[self.col_axis[c]] = self.col_sign[c] * init_cols[c]
+            seq = ["xyz"[self.col_axis[c]] for c in cols]
+            seq += [a for a in "zxy" if a not in seq]
+            angles = quat_to_intrinsic_euler(rotvec_to_quat(r), "".join(seq).upper())
+            for k, c in enumerate(cols):
+                q0[c] = angles[k]
+        R0 = np.column_stack(([1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]))
+        R_pelvis = rotation_matrix(np.array([0.0, -math.radians(self.options.seat_back_recline_deg), 0.0])) @ R0
+        origin = {"pelvis": np.zeros(3)}
+        frame = {"pelvis": R_pelvis}
+        for n in order[1:]:
+            R_rel = np.eye(3)
+            for c in self.pivot_cols[self._pivot_of_segment[n]]:
+                R_rel = R_rel @ _elementary("xyz"[self.col_axis[c]], q0[c])
+            par = seg[n].parent
+            frame[n] = frame[par] @ R_rel
+            origin[n] = origin[par] + frame[par] @ seg[n].joint_pos - frame[n] @ seg[n].pivot
+        return q0, origin, frame
 
-        q0_col, origin, frame = forward_kinematics()
+    def _soles_on_plates(self, order: list[str], init_cols: np.ndarray, frames: tuple):
+        """The ankles (unless set explicitly) put the soles parallel to the foot plates: the sagittal angle of the
+        sole normal from the vertical equals the plate angle (plantar flexion rotates the sole about the foot's
+        lateral axis, so the sole angle changes one to one with it). `frames`: `_initial_frames` of the posture
+        so far; returns the rotations it set and the frames of the posture with them."""
+        opt = self.options
         set_by_plates: list[int] = []
-        if opt.foot_plate_angle_deg is not None:
-            # the ankles (unless set explicitly) put the soles parallel to the foot plates: the sagittal angle of
-            # the sole normal from the vertical equals the plate angle (plantar flexion rotates the sole about
-            # the foot's lateral axis, so the sole angle changes one to one with it)
-            for side in ("r", "l"):
-                name = f"ankle_{side}.plantarflexion_dorsiflexion"
-                if name in opt.initial_posture:
-                    continue
-                j = self.rotation_names.index(name)
-                set_by_plates.append(j)
-                for _ in range(2):
-                    n_sole = frame[f"foot_{side}"][:, 1]
-                    tilt = math.atan2(-n_sole[0], n_sole[2])          # > 0: normal tilted rearwards
-                    self.theta_table[j] += _sole_tilt_sign(self.sign[j]) * (math.radians(opt.foot_plate_angle_deg) - tilt)
-                    q0_col, origin, frame = forward_kinematics()
-        self._check_initial_posture(init_cols, col_rotation, set_by_plates)
-        return order, axis_name, q0_col, origin, frame
+        for side in ("r", "l"):
+            name = f"ankle_{side}.plantarflexion_dorsiflexion"
+            if name in opt.initial_posture:
+                continue
+            j = self.rotation_names.index(name)
+            set_by_plates.append(j)
+            for _ in range(2):
+                n_sole = frames[2][f"foot_{side}"][:, 1]
+                tilt = math.atan2(-n_sole[0], n_sole[2])          # > 0: normal tilted rearwards
+                self.theta_table[j] += _sole_tilt_sign(self.sign[j]) * (math.radians(opt.foot_plate_angle_deg) - tilt)
+                frames = self._initial_frames(order, init_cols)
+        return set_by_plates, frames
 
     def _check_initial_posture(self, init_cols: np.ndarray, col_rotation: list[int], set_by_plates: list[int]) -> None:
         """Every rotation and pivot starts inside the range its passive stops guard. A posture that starts

@@ -12,9 +12,6 @@ EXCEPTIONS = {
     "cosim/cli.py:build_parser",
     # the scenario file's keys checked one by one at the boundary, each with the message that names it
     "cosim/core/scenario.py:scenario_from_dict",
-    # the occupant's segments, pivots and rotation columns laid out in one pass over the tables (each column's
-    # properties depend on the ones laid before it)
-    "plant/skeleton.py:_skeleton_layout",
 }
 KERNEL_FILES = ("plant/kernels.py", "plant/kernel_geometry.py", "plant/contact_kernel.py", "plant/grip_kernel.py",
                 "plant/belt_kernel.py", "plant/box_kernel.py", "plant/muscle_kernel.py", "plant/compiled.py",
